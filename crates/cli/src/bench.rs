@@ -1,0 +1,152 @@
+//! `biofilm bench`: the LAMMPS reference workloads, timed.
+//!
+//! `solvent`: pure DPD fluid, ρ = 3, A = 25, γ = 4.5, kBT = 1, dt = 0.01, skin 0.3
+//! (`../shared/bench/lammps/in.solvent`). `polymer`: the same with 10 % of the beads in
+//! freely jointed chains of 100 (harmonic U = K (l − l0)², K = 50, l0 = 0.7), A_pp = 30, and
+//! bonded pairs excluded from the pair force (`in.polymer`, `special_bonds lj/coul 0 1 1`).
+
+use anyhow::{Context, Result};
+use biofilm_engine::{DpdForce, ParticleType, PeriodicBox, Settings, Simulation, System, setup};
+use clap::{Args, ValueEnum};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Which reference system to time.
+#[derive(Clone, Copy, Debug, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Workload {
+    /// Pure DPD solvent.
+    Solvent,
+    /// Solvent with 10 % of the beads in chains of 100.
+    Polymer,
+}
+
+/// Arguments of `biofilm bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Workload to run.
+    #[arg(value_enum)]
+    workload: Workload,
+    /// Cubic box edge (rc); N = 3 L³ beads.
+    #[arg(long = "box", default_value_t = 20.0)]
+    box_l: f64,
+    /// Timed steps.
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    /// Untimed warm-up steps.
+    #[arg(long, default_value_t = 200)]
+    warmup: u64,
+    /// Worker threads.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 4928459)]
+    seed: u64,
+    /// Verlet skin (rc).
+    #[arg(long, default_value_t = 0.3)]
+    skin: f64,
+    /// Sample temperature and pressure every this many timed steps.
+    #[arg(long, default_value_t = 10)]
+    sample_every: u64,
+}
+
+#[derive(Serialize)]
+struct BenchResult {
+    workload: Workload,
+    n_beads: usize,
+    box_l: f64,
+    steps: u64,
+    threads: usize,
+    wall_s: f64,
+    atom_steps_per_s: f64,
+    neighbour_rebuilds: u64,
+    steps_per_rebuild: f64,
+    pairs_per_bead: f64,
+    temperature: f64,
+    pressure: f64,
+    samples: u64,
+    peak_rss_bytes_per_bead: Option<f64>,
+    version: &'static str,
+}
+
+/// Builds the workload's simulation.
+pub fn build(workload: Workload, box_l: f64, seed: u64, threads: usize, skin: f64) -> Result<Simulation> {
+    let bx = PeriodicBox::cubic(box_l, 2.0)?;
+    let n_total = (3.0 * box_l.powi(3)).round() as usize;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let (types, bonded_pairs_interact) = match workload {
+        Workload::Solvent => (vec![ParticleType { name: "S".into(), mass: 1.0 }], true),
+        Workload::Polymer => (
+            vec![ParticleType { name: "S".into(), mass: 1.0 }, ParticleType { name: "P".into(), mass: 1.0 }],
+            false,
+        ),
+    };
+    let mut sys = System::new(bx, types)?;
+    let mut dpd = DpdForce::new(sys.types.len(), 1.0, 1.0)?;
+    dpd.set_pair(0, 0, 25.0, 4.5)?;
+    if let Workload::Polymer = workload {
+        dpd.set_pair(0, 1, 25.0, 4.5)?;
+        dpd.set_pair(1, 1, 30.0, 4.5)?;
+        let backbone = sys.bonds.add_type("backbone", 50.0, 0.7)?;
+        let n_chains = (0.1 * n_total as f64 / 100.0).round() as usize;
+        for _ in 0..n_chains {
+            setup::add_random_walk_chain(&mut sys, 100, 0.7, 1, backbone, &mut rng)?;
+        }
+    }
+    let n_solvent = n_total - sys.particles.len();
+    setup::add_random_particles(&mut sys, n_solvent, 0, &mut rng)?;
+    sys.thermalize(1.0, seed);
+    let settings = Settings { dt: 0.01, seed, threads, skin, bonded_pairs_interact, ..Settings::default() };
+    Ok(Simulation::new(sys, dpd, settings)?)
+}
+
+fn peak_rss_bytes() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Runs the benchmark and prints one JSON object.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let mut sim = build(args.workload, args.box_l, args.seed, args.threads, args.skin).context("building the workload")?;
+    sim.run(args.warmup)?;
+    let rebuilds0 = sim.neighbour_list().rebuilds();
+    let every = args.sample_every.max(1);
+    let (mut t_sum, mut p_sum, mut samples) = (0.0, 0.0, 0u64);
+    let start = Instant::now();
+    for k in 1..=args.steps {
+        let measure = k % every == 0;
+        sim.advance(measure)?;
+        if measure {
+            let th = sim.thermo();
+            t_sum += th.temperature;
+            p_sum += th.pressure();
+            samples += 1;
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let n = sim.system.particles.len();
+    let rebuilds = sim.neighbour_list().rebuilds() - rebuilds0;
+    let result = BenchResult {
+        workload: args.workload,
+        n_beads: n,
+        box_l: args.box_l,
+        steps: args.steps,
+        threads: args.threads,
+        wall_s: wall,
+        atom_steps_per_s: n as f64 * args.steps as f64 / wall,
+        neighbour_rebuilds: rebuilds,
+        steps_per_rebuild: args.steps as f64 / rebuilds.max(1) as f64,
+        pairs_per_bead: sim.neighbour_list().pair_count() as f64 / n as f64,
+        temperature: t_sum / samples.max(1) as f64,
+        pressure: p_sum / samples.max(1) as f64,
+        samples,
+        peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
+        version: env!("CARGO_PKG_VERSION"),
+    };
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(())
+}

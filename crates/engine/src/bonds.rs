@@ -1,0 +1,236 @@
+//! Harmonic bonds that can be added and removed between steps at O(1) cost.
+//!
+//! U = K (l − l0)² (the LAMMPS convention, no factor ½; energies in kBT, lengths in rc), so the
+//! force on each end has magnitude 2K |l − l0|. Bonds refer to particles by tag, so they
+//! survive re-sorting of the particle storage.
+
+use crate::error::EngineError;
+use crate::particles::Particles;
+use crate::pbc::PeriodicBox;
+use crate::tensor::Sym3;
+use std::collections::HashMap;
+
+/// Coefficients of one bond type.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BondType {
+    /// Stiffness K in U = K (l − l0)².
+    pub k: f64,
+    /// Rest length l0.
+    pub l0: f64,
+}
+
+/// One bond between two tags, `a < b`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Bond {
+    /// Lower tag.
+    pub a: u32,
+    /// Higher tag.
+    pub b: u32,
+    /// Bond type index.
+    pub kind: u16,
+}
+
+/// Energy and virial of the bonds, per bond type.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BondTally {
+    /// Energy per bond type.
+    pub energy: Vec<f64>,
+    /// Virial per bond type.
+    pub virial: Vec<Sym3>,
+}
+
+/// The set of bonds with their types.
+#[derive(Clone, Debug, Default)]
+pub struct Bonds {
+    types: Vec<BondType>,
+    list: Vec<Bond>,
+    slot: HashMap<(u32, u32), u32>,
+    per_tag: Vec<u16>,
+    generation: u64,
+}
+
+fn key(a: u32, b: u32) -> (u32, u32) {
+    if a < b { (a, b) } else { (b, a) }
+}
+
+impl Bonds {
+    /// No bonds, for `n_particles` particles.
+    pub fn new(n_particles: usize) -> Self {
+        Self { per_tag: vec![0; n_particles], ..Default::default() }
+    }
+
+    /// Adds a bond type and returns its index. K must be ≥ 0 and l0 ≥ 0.
+    pub fn add_type(&mut self, name: &str, k: f64, l0: f64) -> Result<u16, EngineError> {
+        if !(k >= 0.0 && k.is_finite()) {
+            return Err(EngineError::invalid(format!("{name}.k"), k, "a finite stiffness K ≥ 0 (U = K (l − l0)²)"));
+        }
+        if !(l0 >= 0.0 && l0.is_finite()) {
+            return Err(EngineError::invalid(format!("{name}.l0"), l0, "a finite rest length ≥ 0"));
+        }
+        self.types.push(BondType { k, l0 });
+        Ok((self.types.len() - 1) as u16)
+    }
+
+    /// Bond types.
+    pub fn types(&self) -> &[BondType] {
+        &self.types
+    }
+
+    /// Makes room for particles added after construction.
+    pub fn resize(&mut self, n_particles: usize) {
+        self.per_tag.resize(n_particles, 0);
+    }
+
+    /// Adds a bond between tags `a` and `b`.
+    pub fn add(&mut self, a: u32, b: u32, kind: u16) -> Result<(), EngineError> {
+        let n = self.per_tag.len() as u32;
+        if a == b || a >= n || b >= n {
+            return Err(EngineError::invalid("bond", format!("({a}, {b})"), format!("two different tags below {n}")));
+        }
+        if kind as usize >= self.types.len() {
+            return Err(EngineError::invalid("bond type", kind, format!("an index below {}", self.types.len())));
+        }
+        let k = key(a, b);
+        if self.slot.contains_key(&k) {
+            return Err(EngineError::invalid("bond", format!("({a}, {b})"), "a pair that is not bonded yet"));
+        }
+        self.slot.insert(k, self.list.len() as u32);
+        self.list.push(Bond { a: k.0, b: k.1, kind });
+        self.per_tag[a as usize] += 1;
+        self.per_tag[b as usize] += 1;
+        self.generation += 1;
+        Ok(())
+    }
+
+    /// Removes the bond between `a` and `b`, if any, and returns it.
+    pub fn remove(&mut self, a: u32, b: u32) -> Option<Bond> {
+        let s = self.slot.remove(&key(a, b))? as usize;
+        let bond = self.list.swap_remove(s);
+        if s < self.list.len() {
+            let moved = self.list[s];
+            self.slot.insert((moved.a, moved.b), s as u32);
+        }
+        self.per_tag[bond.a as usize] -= 1;
+        self.per_tag[bond.b as usize] -= 1;
+        self.generation += 1;
+        Some(bond)
+    }
+
+    /// The bond between `a` and `b`, if any.
+    #[inline]
+    pub fn get(&self, a: u32, b: u32) -> Option<Bond> {
+        if self.per_tag[a as usize] == 0 || self.per_tag[b as usize] == 0 {
+            return None;
+        }
+        self.slot.get(&key(a, b)).map(|&s| self.list[s as usize])
+    }
+
+    /// Whether `a` and `b` are bonded.
+    #[inline]
+    pub fn contains(&self, a: u32, b: u32) -> bool {
+        self.get(a, b).is_some()
+    }
+
+    /// Number of bonds held by tag `t`.
+    pub fn count_of(&self, t: u32) -> u16 {
+        self.per_tag[t as usize]
+    }
+
+    /// All bonds (order changes when bonds are removed).
+    pub fn list(&self) -> &[Bond] {
+        &self.list
+    }
+
+    /// Number of bonds.
+    pub fn len(&self) -> usize {
+        self.list.len()
+    }
+
+    /// Whether there are no bonds.
+    pub fn is_empty(&self) -> bool {
+        self.list.is_empty()
+    }
+
+    /// Increases with every change of the bond set (lets pair lists know exclusions changed).
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Adds bond forces to `force` and returns energies and virials per type.
+    pub fn compute(&self, bx: &PeriodicBox, p: &Particles, force: &mut [[f64; 3]]) -> BondTally {
+        let nt = self.types.len();
+        let mut tally = BondTally { energy: vec![0.0; nt], virial: vec![Sym3::default(); nt] };
+        for bond in &self.list {
+            let (i, j) = (p.index_of(bond.a), p.index_of(bond.b));
+            let ty = self.types[bond.kind as usize];
+            let (pi, pj) = (p.pos[i], p.pos[j]);
+            let d = bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let stretch = l - ty.l0;
+            // F_i = −2K (l − l0) d/l.
+            let s = if l > 0.0 { -2.0 * ty.k * stretch / l } else { 0.0 };
+            for c in 0..3 {
+                force[i][c] += s * d[c];
+                force[j][c] -= s * d[c];
+            }
+            tally.energy[bond.kind as usize] += ty.k * stretch * stretch;
+            tally.virial[bond.kind as usize].add_outer(d, s);
+        }
+        tally
+    }
+
+    /// Checks that every index agrees with the list (for tests of the bookkeeping).
+    pub fn check_consistency(&self) -> Result<(), String> {
+        if self.slot.len() != self.list.len() {
+            return Err(format!("{} slots for {} bonds", self.slot.len(), self.list.len()));
+        }
+        let mut counts = vec![0u16; self.per_tag.len()];
+        for (s, b) in self.list.iter().enumerate() {
+            if b.a >= b.b {
+                return Err(format!("bond {s} not ordered: ({}, {})", b.a, b.b));
+            }
+            if self.slot.get(&(b.a, b.b)) != Some(&(s as u32)) {
+                return Err(format!("bond {s} ({}, {}) not indexed at its slot", b.a, b.b));
+            }
+            counts[b.a as usize] += 1;
+            counts[b.b as usize] += 1;
+        }
+        if counts != self.per_tag {
+            return Err("per-tag bond counts disagree with the list".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::collections::HashSet;
+
+    proptest! {
+        /// Random sequences of additions and removals keep the index, the counts and the list
+        /// in agreement with a plain set of pairs.
+        #[test]
+        fn add_remove_bookkeeping(ops in prop::collection::vec((any::<bool>(), 0u32..12, 0u32..12), 1..300)) {
+            let mut bonds = Bonds::new(12);
+            bonds.add_type("t", 1.0, 0.5).unwrap();
+            let mut model: HashSet<(u32, u32)> = HashSet::new();
+            for (add, a, b) in ops {
+                if add {
+                    let ok = bonds.add(a, b, 0).is_ok();
+                    let expect = a != b && model.insert(key(a, b));
+                    prop_assert_eq!(ok, expect);
+                } else {
+                    let removed = bonds.remove(a, b).is_some();
+                    prop_assert_eq!(removed, model.remove(&key(a, b)));
+                }
+                prop_assert!(bonds.check_consistency().is_ok(), "{:?}", bonds.check_consistency());
+                prop_assert_eq!(bonds.len(), model.len());
+                for &(x, y) in &model {
+                    prop_assert!(bonds.contains(x, y) && bonds.contains(y, x));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,229 @@
+//! The Groot–Warren DPD pair force with per-type-pair A and γ.
+//!
+//! For a pair at distance r < rc, with r̂ pointing from j to i, w = 1 − r/rc:
+//!
+//! ```text
+//! F_ij = [ A_ij w − γ_ij w² (r̂·v_ij) + σ_ij w θ_ij / √dt ] r̂,   σ_ij² = 2 γ_ij kBT,
+//! U_ij = ½ A_ij rc w²   (energies in kBT, lengths in rc, times in τ0)
+//! ```
+//!
+//! θ_ij comes from [`crate::noise::pair_noise`]. The three parts of the force are tallied
+//! separately in the virial so that each contribution to the pressure tensor is available.
+
+use crate::error::EngineError;
+use crate::neighbour::NeighbourList;
+use crate::noise::pair_noise;
+use crate::pbc::PeriodicBox;
+use crate::tensor::Sym3;
+
+/// Pair coefficients for every pair of particle types.
+#[derive(Clone, Debug)]
+pub struct DpdForce {
+    n_types: usize,
+    cutoff: f64,
+    kt: f64,
+    a: Vec<f64>,
+    gamma: Vec<f64>,
+    sigma: Vec<f64>,
+}
+
+/// What one pair-force evaluation adds to the energy and the virial W = Σ_pairs r_ij ⊗ F_ij.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairTally {
+    /// Conservative potential energy Σ ½ A rc w².
+    pub energy: f64,
+    /// Virial of the conservative part.
+    pub conservative: Sym3,
+    /// Virial of the dissipative part.
+    pub dissipative: Sym3,
+    /// Virial of the random part.
+    pub random: Sym3,
+}
+
+impl PairTally {
+    fn add(&mut self, o: &PairTally) {
+        self.energy += o.energy;
+        self.conservative += o.conservative;
+        self.dissipative += o.dissipative;
+        self.random += o.random;
+    }
+}
+
+/// Everything a pair-force evaluation reads.
+pub struct PairInputs<'a> {
+    /// The periodic box.
+    pub bx: &'a PeriodicBox,
+    /// Positions.
+    pub pos: &'a [[f64; 3]],
+    /// Velocities seen by the dissipative force.
+    pub vel: &'a [[f64; 3]],
+    /// Type of each particle.
+    pub kind: &'a [u16],
+    /// Tag of each particle (keys the pair noise).
+    pub tag: &'a [u32],
+    /// Step number (keys the pair noise).
+    pub step: u64,
+    /// Run seed (keys the pair noise).
+    pub seed: u64,
+    /// Time step (scales the random force by 1/√dt).
+    pub dt: f64,
+}
+
+/// Raw force pointer shared by the slab tasks of one phase; see [`NeighbourList::phased`]
+/// for why concurrent tasks never write the same element.
+struct SharedForces(*mut [f64; 3]);
+unsafe impl Sync for SharedForces {}
+unsafe impl Send for SharedForces {}
+
+impl DpdForce {
+    /// Coefficients for `n_types` types, all A = γ = 0, at temperature `kt` and cutoff `cutoff`.
+    pub fn new(n_types: usize, cutoff: f64, kt: f64) -> Result<Self, EngineError> {
+        if !(cutoff > 0.0 && cutoff.is_finite()) {
+            return Err(EngineError::invalid("cutoff", cutoff, "a positive finite length"));
+        }
+        if !(kt > 0.0 && kt.is_finite()) {
+            return Err(EngineError::invalid("kT", kt, "a positive finite temperature"));
+        }
+        let n = n_types * n_types;
+        Ok(Self { n_types, cutoff, kt, a: vec![0.0; n], gamma: vec![0.0; n], sigma: vec![0.0; n] })
+    }
+
+    /// Sets A and γ for the type pair (ti, tj), symmetrically.
+    pub fn set_pair(&mut self, ti: usize, tj: usize, a: f64, gamma: f64) -> Result<(), EngineError> {
+        if ti >= self.n_types || tj >= self.n_types {
+            return Err(EngineError::invalid(
+                "pair type",
+                format!("({ti}, {tj})"),
+                format!("type indices below {}", self.n_types),
+            ));
+        }
+        if !a.is_finite() {
+            return Err(EngineError::invalid(format!("A[{ti}][{tj}]"), a, "a finite repulsion"));
+        }
+        if !(gamma >= 0.0 && gamma.is_finite()) {
+            return Err(EngineError::invalid(format!("gamma[{ti}][{tj}]"), gamma, "a finite friction γ ≥ 0"));
+        }
+        for (p, q) in [(ti, tj), (tj, ti)] {
+            let k = p * self.n_types + q;
+            self.a[k] = a;
+            self.gamma[k] = gamma;
+            self.sigma[k] = (2.0 * gamma * self.kt).sqrt();
+        }
+        Ok(())
+    }
+
+    /// Number of types.
+    pub fn n_types(&self) -> usize {
+        self.n_types
+    }
+
+    /// Interaction cutoff rc.
+    pub fn cutoff(&self) -> f64 {
+        self.cutoff
+    }
+
+    /// Thermostat temperature kBT.
+    pub fn kt(&self) -> f64 {
+        self.kt
+    }
+
+    /// A for a type pair.
+    pub fn a(&self, ti: usize, tj: usize) -> f64 {
+        self.a[ti * self.n_types + tj]
+    }
+
+    /// γ for a type pair.
+    pub fn gamma(&self, ti: usize, tj: usize) -> f64 {
+        self.gamma[ti * self.n_types + tj]
+    }
+
+    /// Adds the DPD forces of every listed pair to `force`; with `measure` it also returns the
+    /// energy and the virial (otherwise a zero tally, and a faster loop).
+    pub fn compute(&self, nl: &NeighbourList, inp: &PairInputs, force: &mut [[f64; 3]], measure: bool) -> PairTally {
+        let shared = SharedForces(force.as_mut_ptr());
+        let tallies = if measure {
+            nl.phased(|slab| self.slab_kernel::<true>(nl, slab, inp, &shared))
+        } else {
+            nl.phased(|slab| self.slab_kernel::<false>(nl, slab, inp, &shared))
+        };
+        let mut total = PairTally::default();
+        for t in &tallies {
+            total.add(t);
+        }
+        total
+    }
+
+    #[inline(always)]
+    fn slab_kernel<const MEASURE: bool>(
+        &self,
+        nl: &NeighbourList,
+        slab: &crate::neighbour::Slab,
+        inp: &PairInputs,
+        shared: &SharedForces,
+    ) -> PairTally {
+        let rc = self.cutoff;
+        let rc2 = rc * rc;
+        let inv_rc = 1.0 / rc;
+        let inv_sqrt_dt = 1.0 / inp.dt.sqrt();
+        let nt = self.n_types;
+        let order = &nl.cell_order()[slab.members.clone()];
+        let mut tally = PairTally::default();
+        let f = shared.0;
+        for (k, &i) in order.iter().enumerate() {
+            let i = i as usize;
+            let pi = inp.pos[i];
+            let vi = inp.vel[i];
+            let ti = inp.kind[i] as usize * nt;
+            let tag_i = inp.tag[i];
+            let mut fi = [0.0f64; 3];
+            let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
+            for &j in nbrs {
+                let j = j as usize;
+                let pj = inp.pos[j];
+                let d = inp.bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if r2 >= rc2 || r2 == 0.0 {
+                    continue;
+                }
+                let r = r2.sqrt();
+                let inv_r = 1.0 / r;
+                let w = 1.0 - r * inv_rc;
+                let e = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
+                let vj = inp.vel[j];
+                let ev = e[0] * (vi[0] - vj[0]) + e[1] * (vi[1] - vj[1]) + e[2] * (vi[2] - vj[2]);
+                let t = ti + inp.kind[j] as usize;
+                let theta = pair_noise(inp.seed, inp.step, tag_i, inp.tag[j]);
+                let fc = self.a[t] * w;
+                let fd = -self.gamma[t] * w * w * ev;
+                let fr = self.sigma[t] * w * theta * inv_sqrt_dt;
+                let fm = fc + fd + fr;
+                let fv = [fm * e[0], fm * e[1], fm * e[2]];
+                fi[0] += fv[0];
+                fi[1] += fv[1];
+                fi[2] += fv[2];
+                // SAFETY: j lies in this slab or the next one (see `neighbour`), which no
+                // concurrently running task of the same phase touches.
+                unsafe {
+                    let fj = &mut *f.add(j);
+                    fj[0] -= fv[0];
+                    fj[1] -= fv[1];
+                    fj[2] -= fv[2];
+                }
+                if MEASURE {
+                    tally.energy += 0.5 * self.a[t] * rc * w * w;
+                    tally.conservative.add_outer(d, fc * inv_r);
+                    tally.dissipative.add_outer(d, fd * inv_r);
+                    tally.random.add_outer(d, fr * inv_r);
+                }
+            }
+            // SAFETY: i belongs to this slab.
+            unsafe {
+                let fi_out = &mut *f.add(i);
+                fi_out[0] += fi[0];
+                fi_out[1] += fi[1];
+                fi_out[2] += fi[2];
+            }
+        }
+        tally
+    }
+}

@@ -1,0 +1,31 @@
+//! `biofilm-engine`: a dissipative particle dynamics engine that knows nothing about biofilms.
+//!
+//! Plain data flows through a few stages, after OpenMM's System / Force / Integrator split:
+//! a [`System`] (box, types, particles, bonds, rigid bodies) is what is simulated; the
+//! [`DpdForce`] and the bond table are the forces; a [`Simulation`] owns the neighbour list
+//! and integrates. Units: lengths in rc, energies in kBT, times in τ0, masses in m.
+
+pub mod bonds;
+pub mod dpd;
+pub mod error;
+pub mod neighbour;
+pub mod noise;
+pub mod particles;
+pub mod pbc;
+pub mod rigid;
+pub mod setup;
+pub mod simulation;
+pub mod system;
+pub mod tensor;
+pub mod thermo;
+
+pub use bonds::{Bond, BondType, Bonds};
+pub use dpd::DpdForce;
+pub use error::EngineError;
+pub use particles::{NO_BODY, Particles};
+pub use pbc::PeriodicBox;
+pub use rigid::RigidBody;
+pub use simulation::{Settings, Simulation};
+pub use system::{ParticleType, System};
+pub use tensor::Sym3;
+pub use thermo::Thermo;

@@ -1,0 +1,100 @@
+//! Particle storage as a structure of arrays, with stable tags and cache-friendly reordering.
+//!
+//! Storage indices change whenever the particles are re-sorted for locality; tags never do.
+//! Anything that must survive a re-sort (bonds, rigid-body membership, random-number keys)
+//! refers to particles by tag and looks the index up with [`Particles::index_of`].
+
+/// Marks a particle that belongs to no rigid body.
+pub const NO_BODY: u32 = u32::MAX;
+
+/// All per-particle data, one array per field.
+#[derive(Clone, Debug, Default)]
+pub struct Particles {
+    /// Positions, wrapped into the box at every neighbour-list rebuild.
+    pub pos: Vec<[f64; 3]>,
+    /// Velocities.
+    pub vel: Vec<[f64; 3]>,
+    /// Forces from the last force evaluation.
+    pub force: Vec<[f64; 3]>,
+    /// Periodic image counts: the unwrapped position is `pos + image · L`.
+    pub image: Vec<[i32; 3]>,
+    /// Stable identifiers, `0..len` in creation order.
+    pub tag: Vec<u32>,
+    /// Type index of each particle (into the simulation's type table).
+    pub kind: Vec<u16>,
+    /// Index of the rigid body the particle belongs to, or [`NO_BODY`].
+    pub body: Vec<u32>,
+    index_of_tag: Vec<u32>,
+}
+
+impl Particles {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// Appends a particle at rest and returns its tag.
+    pub fn push(&mut self, pos: [f64; 3], kind: u16) -> u32 {
+        let tag = self.pos.len() as u32;
+        self.pos.push(pos);
+        self.vel.push([0.0; 3]);
+        self.force.push([0.0; 3]);
+        self.image.push([0; 3]);
+        self.tag.push(tag);
+        self.kind.push(kind);
+        self.body.push(NO_BODY);
+        self.index_of_tag.push(tag);
+        tag
+    }
+
+    /// Current storage index of the particle with tag `tag`.
+    #[inline]
+    pub fn index_of(&self, tag: u32) -> usize {
+        self.index_of_tag[tag as usize] as usize
+    }
+
+    /// Reorders storage so that new index `k` holds the particle previously at `order[k]`.
+    /// `order` must be a permutation of `0..len`.
+    pub fn permute(&mut self, order: &[u32]) {
+        debug_assert_eq!(order.len(), self.len());
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let permuted: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = permuted;
+        }
+        apply(&mut self.pos, order);
+        apply(&mut self.vel, order);
+        apply(&mut self.force, order);
+        apply(&mut self.image, order);
+        apply(&mut self.tag, order);
+        apply(&mut self.kind, order);
+        apply(&mut self.body, order);
+        for (k, &t) in self.tag.iter().enumerate() {
+            self.index_of_tag[t as usize] = k as u32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permute_keeps_tag_lookup() {
+        let mut p = Particles::default();
+        for k in 0..5 {
+            p.push([k as f64, 0.0, 0.0], k as u16);
+        }
+        p.permute(&[3, 1, 4, 0, 2]);
+        for t in 0..5u32 {
+            let i = p.index_of(t);
+            assert_eq!(p.tag[i], t);
+            assert_eq!(p.pos[i][0], t as f64);
+            assert_eq!(p.kind[i], t as u16);
+        }
+    }
+}

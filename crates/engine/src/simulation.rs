@@ -1,0 +1,326 @@
+//! A running simulation: a [`System`] advanced by the Groot–Warren velocity-Verlet integrator
+//! under DPD pair forces, bonds and rigid-body constraints.
+//!
+//! One step (times in τ0):
+//! 1. half kick and drift: v ← v + ½dt f/m, r ← r + dt v (bodies: NO_SQUISH);
+//! 2. the velocities the dissipative force sees: ṽ = v + (λ − ½) dt f/m (λ = ½ is LAMMPS
+//!    `fix nve`, for which ṽ is the half-step velocity itself);
+//! 3. neighbour-list rebuild if some particle moved more than half the skin;
+//! 4. forces at step n + 1;
+//! 5. half kick: v ← v + ½dt f/m.
+
+use crate::dpd::{DpdForce, PairInputs};
+use crate::error::EngineError;
+use crate::neighbour::NeighbourList;
+use crate::particles::NO_BODY;
+use crate::system::System;
+use crate::tensor::Sym3;
+use crate::thermo::{Energies, Thermo, Virials};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Integrator and bookkeeping settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Time step dt (τ0).
+    pub dt: f64,
+    /// Groot–Warren λ of the velocity prediction (0.5 = plain velocity Verlet).
+    pub lambda: f64,
+    /// Verlet skin (rc).
+    pub skin: f64,
+    /// Seed of the pair noise.
+    pub seed: u64,
+    /// Worker threads (results do not depend on it).
+    pub threads: usize,
+    /// Whether bonded pairs keep their DPD pair force.
+    pub bonded_pairs_interact: bool,
+    /// Re-sort particle storage by cell every this many neighbour-list rebuilds (0 = never).
+    pub sort_every: u64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self { dt: 0.01, lambda: 0.5, skin: 0.3, seed: 1, threads: 1, bonded_pairs_interact: true, sort_every: 20 }
+    }
+}
+
+impl Settings {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<(), EngineError> {
+        if !(self.dt > 0.0 && self.dt.is_finite()) {
+            return Err(EngineError::invalid("dt", self.dt, "a positive finite time step"));
+        }
+        if !(0.0..=1.0).contains(&self.lambda) {
+            return Err(EngineError::invalid("lambda", self.lambda, "a value in [0, 1]"));
+        }
+        if !(self.skin > 0.0 && self.skin.is_finite()) {
+            return Err(EngineError::invalid("skin", self.skin, "a positive finite length"));
+        }
+        if self.threads == 0 {
+            return Err(EngineError::invalid("threads", self.threads, "at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// A system together with its forces, neighbour list and integrator state.
+pub struct Simulation {
+    /// The simulated system.
+    pub system: System,
+    dpd: DpdForce,
+    settings: Settings,
+    nl: NeighbourList,
+    step: u64,
+    pool: Arc<rayon::ThreadPool>,
+    built_bond_generation: u64,
+    predicted: Vec<[f64; 3]>,
+    virials: Virials,
+    energies: Energies,
+}
+
+impl Simulation {
+    /// Prepares `system` for integration and evaluates the forces of step 0.
+    pub fn new(system: System, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
+        settings.validate()?;
+        if dpd.n_types() != system.types.len() {
+            return Err(EngineError::invalid(
+                "pair coefficients",
+                dpd.n_types(),
+                format!("one row per particle type ({})", system.types.len()),
+            ));
+        }
+        let range = dpd.cutoff() + settings.skin;
+        for (k, &l) in system.bx.lengths().iter().enumerate() {
+            if l < 2.0 * dpd.cutoff() {
+                return Err(EngineError::invalid(["box.lx", "box.ly", "box.lz"][k], l, format!("at least twice the cutoff, {}", 2.0 * dpd.cutoff())));
+            }
+            if l < 2.0 * range {
+                return Err(EngineError::invalid(
+                    "skin",
+                    settings.skin,
+                    format!("a skin small enough that cutoff + skin ≤ half the box ({:.3})", 0.5 * l - dpd.cutoff()),
+                ));
+            }
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(settings.threads)
+            .build()
+            .map_err(|e| EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})")))?;
+        let nl = NeighbourList::new(&system.bx, dpd.cutoff(), settings.skin);
+        let mut sim = Self {
+            system,
+            dpd,
+            settings,
+            nl,
+            step: 0,
+            pool: Arc::new(pool),
+            built_bond_generation: u64::MAX,
+            predicted: Vec::new(),
+            virials: Virials::default(),
+            energies: Energies::default(),
+        };
+        let pool = sim.pool.clone();
+        pool.install(|| {
+            for b in &sim.system.bodies {
+                b.place_members(&sim.system.bx, &mut sim.system.particles);
+            }
+            sim.rebuild();
+            sim.compute_forces(true);
+        });
+        Ok(sim)
+    }
+
+    /// Current step number.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Simulated time (τ0).
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.settings.dt
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The pair force.
+    pub fn dpd(&self) -> &DpdForce {
+        &self.dpd
+    }
+
+    /// The neighbour list (for its rebuild count and statistics).
+    pub fn neighbour_list(&self) -> &NeighbourList {
+        &self.nl
+    }
+
+    /// Observables at the current step; the virial and energies come from the last step run
+    /// with `measure = true` (or from construction).
+    pub fn thermo(&self) -> Thermo {
+        Thermo::new(&self.system, self.step, &self.virials, &self.energies)
+    }
+
+    /// Advances `n` steps; the last one records virial and energies for [`Self::thermo`].
+    pub fn run(&mut self, n: u64) -> Result<(), EngineError> {
+        for k in 0..n {
+            self.advance(k + 1 == n)?;
+        }
+        Ok(())
+    }
+
+    /// Advances one step; with `measure` the step also records virials and energies.
+    pub fn advance(&mut self, measure: bool) -> Result<(), EngineError> {
+        let pool = self.pool.clone();
+        pool.install(|| self.advance_inner(measure))
+    }
+
+    fn advance_inner(&mut self, measure: bool) -> Result<(), EngineError> {
+        let dt = self.settings.dt;
+        let h = 0.5 * dt;
+        let skin2 = self.settings.skin * self.settings.skin;
+        let sys = &mut self.system;
+        let inv_mass: Vec<f64> = sys.types.iter().map(|t| 1.0 / t.mass).collect();
+        // 1. Half kick and drift of free particles; the first particle (by storage index) that
+        // moves more than the skin in one step, or to a non-finite place, stops the run.
+        let p = &mut sys.particles;
+        let bad = p
+            .pos
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.force.par_iter())
+            .zip(p.kind.par_iter().zip(p.body.par_iter()))
+            .enumerate()
+            .with_min_len(2048)
+            .filter_map(|(i, (((r, v), f), (&kind, &body)))| {
+                if body != NO_BODY {
+                    return None;
+                }
+                let im = inv_mass[kind as usize];
+                let mut d2 = 0.0;
+                for k in 0..3 {
+                    v[k] += h * f[k] * im;
+                    let d = dt * v[k];
+                    r[k] += d;
+                    d2 += d * d;
+                }
+                if d2 < skin2 { None } else { Some(i) }
+            })
+            .min();
+        if let Some(i) = bad {
+            return Err(self.blow_up(i));
+        }
+        for b in &mut sys.bodies {
+            b.kick(h);
+            b.drift(dt);
+            b.place_members(&sys.bx, &mut sys.particles);
+        }
+        for b in &sys.bodies {
+            let d2: f64 = b.vel.iter().map(|v| (v * dt).powi(2)).sum();
+            if !(d2 < skin2) {
+                let tag = b.members[0];
+                return Err(EngineError::BlowUp { step: self.step, tag, what: format!("(first bead of its rigid body) moved {:.3} rc in one step, more than the skin {}", d2.sqrt(), self.settings.skin) });
+            }
+        }
+        // 2. Velocities seen by the dissipative force.
+        if self.settings.lambda != 0.5 {
+            let c = (self.settings.lambda - 0.5) * dt;
+            let p = &sys.particles;
+            self.predicted.resize(p.len(), [0.0; 3]);
+            self.predicted.par_iter_mut().enumerate().with_min_len(2048).for_each(|(i, out)| {
+                let im = if p.body[i] == NO_BODY { c * inv_mass[p.kind[i] as usize] } else { 0.0 };
+                *out = std::array::from_fn(|k| p.vel[i][k] + im * p.force[i][k]);
+            });
+        }
+        // 3. Neighbours.
+        let exclusions_changed = !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
+        if exclusions_changed || self.nl.needs_rebuild(&self.system.particles.pos) {
+            self.rebuild();
+        }
+        // 4. Forces at the new step.
+        self.step += 1;
+        self.compute_forces(measure);
+        // 5. Second half kick.
+        let sys = &mut self.system;
+        let p = &mut sys.particles;
+        p.vel
+            .par_iter_mut()
+            .zip(p.force.par_iter())
+            .zip(p.kind.par_iter().zip(p.body.par_iter()))
+            .with_min_len(2048)
+            .for_each(|((v, f), (&kind, &body))| {
+                if body == NO_BODY {
+                    let s = h * inv_mass[kind as usize];
+                    for k in 0..3 {
+                        v[k] += s * f[k];
+                    }
+                }
+            });
+        for b in &mut sys.bodies {
+            b.kick(h);
+            b.place_members(&sys.bx, &mut sys.particles);
+        }
+        Ok(())
+    }
+
+    fn blow_up(&self, i: usize) -> EngineError {
+        let p = &self.system.particles;
+        let d: f64 = p.vel[i].iter().map(|v| (v * self.settings.dt).powi(2)).sum::<f64>().sqrt();
+        let what = if d.is_finite() && p.pos[i].iter().all(|x| x.is_finite()) {
+            format!("moved {d:.3} rc in one step, more than the skin {} (velocity {:?}, force {:?})", self.settings.skin, p.vel[i], p.force[i])
+        } else {
+            format!("has a non-finite position or velocity (position {:?}, velocity {:?})", p.pos[i], p.vel[i])
+        };
+        EngineError::BlowUp { step: self.step, tag: p.tag[i], what }
+    }
+
+    /// Wraps positions, re-sorts storage now and then, and rebuilds the neighbour list.
+    fn rebuild(&mut self) {
+        let sys = &mut self.system;
+        let bx = sys.bx;
+        let p = &mut sys.particles;
+        p.pos.par_iter_mut().zip(p.image.par_iter_mut()).with_min_len(4096).for_each(|(r, img)| bx.wrap(r, img));
+        let every = self.settings.sort_every;
+        if every > 0 && self.nl.rebuilds() % every == 0 {
+            let order = self.nl.sort_order(&bx, &p.pos);
+            p.permute(&order);
+        }
+        let p = &sys.particles;
+        let bonds = &sys.bonds;
+        let bonded_interact = self.settings.bonded_pairs_interact;
+        self.nl.build(&bx, &p.pos, |i, j| {
+            (p.body[i] != NO_BODY && p.body[i] == p.body[j]) || (!bonded_interact && bonds.contains(p.tag[i], p.tag[j]))
+        });
+        self.built_bond_generation = sys.bonds.generation();
+    }
+
+    fn compute_forces(&mut self, measure: bool) {
+        let sys = &mut self.system;
+        let mut force = std::mem::take(&mut sys.particles.force);
+        force.par_iter_mut().with_min_len(4096).for_each(|f| *f = [0.0; 3]);
+        let vel = if self.settings.lambda != 0.5 { &self.predicted } else { &sys.particles.vel };
+        let inputs = PairInputs {
+            bx: &sys.bx,
+            pos: &sys.particles.pos,
+            vel,
+            kind: &sys.particles.kind,
+            tag: &sys.particles.tag,
+            step: self.step,
+            seed: self.settings.seed,
+            dt: self.settings.dt,
+        };
+        let pair = self.dpd.compute(&self.nl, &inputs, &mut force, measure);
+        let bonds = sys.bonds.compute(&sys.bx, &sys.particles, &mut force);
+        sys.particles.force = force;
+        let mut rigid = Sym3::default();
+        for b in &mut sys.bodies {
+            rigid += b.gather_forces(&sys.particles);
+        }
+        if measure {
+            self.virials = Virials { conservative: pair.conservative, dissipative: pair.dissipative, random: pair.random, bonds: bonds.virial, rigid };
+            self.energies = Energies { pair: pair.energy, bonds: bonds.energy };
+        }
+    }
+}

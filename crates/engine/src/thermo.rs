@@ -1,0 +1,160 @@
+//! Observables: temperature with rigid-body degrees of freedom, energies, and the pressure
+//! tensor split into its contributions.
+//!
+//! Degrees of freedom: 3 per free particle, 6 per rigid body, minus 3 for the conserved total
+//! momentum (LAMMPS `compute temp` uses the same 3N − 3). The pressure uses the molecular
+//! virial for rigid bodies: bodies enter the kinetic part with their centre-of-mass velocity,
+//! and the rigid contribution −Σ s ⊗ f removes the intra-body lever arms from the bead virial.
+
+use crate::particles::NO_BODY;
+use crate::system::System;
+use crate::tensor::Sym3;
+use serde::Serialize;
+
+/// Degrees of freedom of the system's kinetic energy.
+pub fn degrees_of_freedom(sys: &System) -> f64 {
+    let free = sys.particles.body.iter().filter(|&&b| b == NO_BODY).count();
+    (3 * free + 6 * sys.bodies.len()) as f64 - 3.0
+}
+
+/// Σ m v ⊗ v over free particles plus Σ M V ⊗ V over bodies (twice the translational
+/// kinetic-energy tensor).
+pub fn kinetic_tensor(sys: &System) -> Sym3 {
+    let p = &sys.particles;
+    let mut t = Sym3::default();
+    for i in 0..p.len() {
+        if p.body[i] == NO_BODY {
+            t.add_outer(p.vel[i], sys.mass_of(i));
+        }
+    }
+    for b in &sys.bodies {
+        t.add_outer(b.vel, b.mass);
+    }
+    t
+}
+
+/// Total rotational kinetic energy of the bodies.
+pub fn rotational_energy(sys: &System) -> f64 {
+    sys.bodies.iter().map(|b| b.rotational_energy()).sum()
+}
+
+/// Kinetic temperature 2 KE / dof.
+pub fn kinetic_temperature(sys: &System) -> f64 {
+    let dof = degrees_of_freedom(sys);
+    if dof <= 0.0 {
+        return 0.0;
+    }
+    (kinetic_tensor(sys).trace() + 2.0 * rotational_energy(sys)) / dof
+}
+
+/// Total linear momentum (free particles and bodies).
+pub fn total_momentum(sys: &System) -> [f64; 3] {
+    let p = &sys.particles;
+    let mut m = [0.0; 3];
+    for i in 0..p.len() {
+        if p.body[i] == NO_BODY {
+            let mi = sys.mass_of(i);
+            for k in 0..3 {
+                m[k] += mi * p.vel[i][k];
+            }
+        }
+    }
+    for b in &sys.bodies {
+        for k in 0..3 {
+            m[k] += b.mass * b.vel[k];
+        }
+    }
+    m
+}
+
+/// Virials (W = Σ r ⊗ F) of one force evaluation, by contribution.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Virials {
+    /// DPD conservative part.
+    pub conservative: Sym3,
+    /// DPD dissipative part.
+    pub dissipative: Sym3,
+    /// DPD random part.
+    pub random: Sym3,
+    /// Bonds, one entry per bond type.
+    pub bonds: Vec<Sym3>,
+    /// Rigid-body correction −Σ s ⊗ f.
+    pub rigid: Sym3,
+}
+
+/// Energies of one force evaluation (kBT).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Energies {
+    /// DPD conservative energy.
+    pub pair: f64,
+    /// Bond energy per bond type.
+    pub bonds: Vec<f64>,
+}
+
+/// A snapshot of the observables at one step.
+#[derive(Clone, Debug, Serialize)]
+pub struct Thermo {
+    /// Step number.
+    pub step: u64,
+    /// Kinetic temperature (kBT).
+    pub temperature: f64,
+    /// Translational kinetic energy.
+    pub kinetic_energy: f64,
+    /// Rotational kinetic energy of the bodies.
+    pub rotational_energy: f64,
+    /// Potential energies.
+    pub energies: Energies,
+    /// Kinetic part of the pressure tensor.
+    pub p_kinetic: Sym3,
+    /// Conservative part of the pressure tensor.
+    pub p_conservative: Sym3,
+    /// Dissipative part.
+    pub p_dissipative: Sym3,
+    /// Random part.
+    pub p_random: Sym3,
+    /// Bond part, per bond type.
+    pub p_bonds: Vec<Sym3>,
+    /// Rigid-body part.
+    pub p_rigid: Sym3,
+}
+
+impl Thermo {
+    /// Builds the snapshot from the system's velocities and the virials of its last force
+    /// evaluation.
+    pub fn new(sys: &System, step: u64, virials: &Virials, energies: &Energies) -> Self {
+        let inv_v = 1.0 / sys.bx.volume();
+        let kin = kinetic_tensor(sys);
+        Thermo {
+            step,
+            temperature: kinetic_temperature(sys),
+            kinetic_energy: 0.5 * kin.trace(),
+            rotational_energy: rotational_energy(sys),
+            energies: energies.clone(),
+            p_kinetic: kin * inv_v,
+            p_conservative: virials.conservative * inv_v,
+            p_dissipative: virials.dissipative * inv_v,
+            p_random: virials.random * inv_v,
+            p_bonds: virials.bonds.iter().map(|&w| w * inv_v).collect(),
+            p_rigid: virials.rigid * inv_v,
+        }
+    }
+
+    /// The total pressure tensor.
+    pub fn pressure_tensor(&self) -> Sym3 {
+        let mut p = self.p_kinetic + self.p_conservative + self.p_dissipative + self.p_random + self.p_rigid;
+        for &b in &self.p_bonds {
+            p += b;
+        }
+        p
+    }
+
+    /// Scalar pressure, a third of the trace of the pressure tensor.
+    pub fn pressure(&self) -> f64 {
+        self.pressure_tensor().trace() / 3.0
+    }
+
+    /// Total potential energy.
+    pub fn potential_energy(&self) -> f64 {
+        self.energies.pair + self.energies.bonds.iter().sum::<f64>()
+    }
+}
