@@ -35,9 +35,29 @@ pub struct NeighbourList {
     cell_start: Vec<u32>,
     cell_order: Vec<u32>,
     cell_of: Vec<u32>,
+    binned: Vec<[f64; 3]>,
     slabs: Vec<Slab>,
     pos_at_build: Vec<[f64; 3]>,
     rebuilds: u64,
+}
+
+/// Appends to `out` the cell-order positions `k0 + n` of the candidates `cand[n]` whose
+/// separation `sep(cand[n])` is shorter than √`range2`. Written without a data-dependent branch:
+/// every candidate is stored and the length only advances for accepted ones.
+#[inline(always)]
+fn push_within(out: &mut Vec<u32>, cand: &[[f64; 3]], k0: usize, range2: f64, sep: impl Fn([f64; 3]) -> [f64; 3]) {
+    out.reserve(cand.len());
+    let mut len = out.len();
+    let spare = out.spare_capacity_mut();
+    let base = len;
+    for (n, &pj) in cand.iter().enumerate() {
+        let d = sep(pj);
+        spare[len - base].write((k0 + n) as u32);
+        len += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2) as usize;
+    }
+    // SAFETY: the first `len` elements are initialised: the old ones, and every accepted
+    // candidate was written at its slot before `len` advanced past it.
+    unsafe { out.set_len(len) };
 }
 
 impl NeighbourList {
@@ -63,6 +83,7 @@ impl NeighbourList {
             cell_start: Vec::new(),
             cell_order: Vec::new(),
             cell_of: Vec::new(),
+            binned: Vec::new(),
             slabs: vec![Slab::default(); n_slabs],
             pos_at_build: Vec::new(),
             rebuilds: 0,
@@ -155,36 +176,52 @@ impl NeighbourList {
             self.cell_order[*slot as usize] = i as u32;
             *slot += 1;
         }
+        self.binned.clear();
+        self.binned.extend(self.cell_order.iter().map(|&i| pos[i as usize]));
     }
 
-    /// Rebuilds cells and pair lists from wrapped positions. `excluded(i, j)` (storage indices)
-    /// removes pairs that must not interact, e.g. beads of one rigid body.
-    pub fn build(&mut self, bx: &PeriodicBox, pos: &[[f64; 3]], excluded: impl Fn(usize, usize) -> bool + Sync) {
+    /// Rebuilds cells and pair lists from wrapped positions. For pairs where both
+    /// `may_exclude[i]` and `may_exclude[j]` hold (storage indices), `excluded(i, j)` decides
+    /// whether the pair is left out (beads of one rigid body, bonded pairs); `may_exclude` may
+    /// be empty when nothing is excluded.
+    pub fn build(
+        &mut self,
+        bx: &PeriodicBox,
+        pos: &[[f64; 3]],
+        may_exclude: &[bool],
+        excluded: impl Fn(usize, usize) -> bool + Sync,
+    ) {
         self.bin(bx, pos);
         let [nx, ny, nz] = self.grid;
+        let [lx, ly, lz] = bx.lengths();
         let layer_cells = nx * ny;
-        // Distinct cells of the 3×3 in-layer stencil around each (x, y) cell.
-        let stencil: Vec<Vec<usize>> = (0..layer_cells)
-            .map(|c| {
-                let (x, y) = ((c % nx) as isize, (c / nx) as isize);
-                let mut v = Vec::with_capacity(9);
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let xx = (x + dx).rem_euclid(nx as isize) as usize;
-                        let yy = (y + dy).rem_euclid(ny as isize) as usize;
-                        let cc = yy * nx + xx;
-                        if !v.contains(&cc) {
-                            v.push(cc);
-                        }
-                    }
+        // For each x: the contiguous runs of cells x − 1 ..= x + 1 (periodic, without repeats),
+        // each with the shift that brings its particles next to cell x. With a single cell
+        // along some axis the shifts are not fixed and the minimum image is used instead.
+        let exact_shifts = nx >= 3 && ny >= 3 && nz >= 3;
+        let x_runs: Vec<Vec<(usize, usize, f64)>> = (0..nx)
+            .map(|x| match nx {
+                1 => vec![(0, 1, 0.0)],
+                _ if x == 0 => vec![(0, 2, 0.0), (nx - 1, nx, -lx)],
+                _ if x == nx - 1 => vec![(nx - 2, nx, 0.0), (0, 1, lx)],
+                _ => vec![(x - 1, x + 2, 0.0)],
+            })
+            .collect();
+        let y_rows: Vec<Vec<(usize, f64)>> = (0..ny)
+            .map(|y| match ny {
+                1 => vec![(0, 0.0)],
+                _ => {
+                    let below = if y == 0 { (ny - 1, -ly) } else { (y - 1, 0.0) };
+                    let above = if y == ny - 1 { (0, ly) } else { (y + 1, 0.0) };
+                    vec![below, (y, 0.0), above]
                 }
-                v
             })
             .collect();
         let n_slabs = self.slabs.len();
         let layers_per_slab = nz / n_slabs;
         let range2 = (self.cutoff + self.skin).powi(2);
-        let (cell_start, cell_order) = (&self.cell_start, &self.cell_order);
+        let (cell_start, cell_order, binned) = (&self.cell_start, &self.cell_order, &self.binned);
+        let check_exclusions = !may_exclude.is_empty();
         self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
             let layers = s * layers_per_slab..(s + 1) * layers_per_slab;
             let first = cell_start[layers.start * layer_cells] as usize;
@@ -194,36 +231,58 @@ impl NeighbourList {
             slab.neighbours.clear();
             slab.offsets.push(0);
             for z in layers {
-                let forward = if nz >= 3 { Some((z + 1) % nz) } else { None };
-                for c in 0..layer_cells {
-                    let cell = z * layer_cells + c;
-                    for k in cell_start[cell] as usize..cell_start[cell + 1] as usize {
-                        let i = cell_order[k] as usize;
-                        let pi = pos[i];
-                        let consider = |j: usize, slab: &mut Slab| {
-                            let pj = pos[j];
-                            let d = bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 && !excluded(i, j) {
-                                slab.neighbours.push(j as u32);
-                            }
-                        };
-                        for &c2 in &stencil[c] {
-                            let cell2 = z * layer_cells + c2;
-                            for &j in &cell_order[cell_start[cell2] as usize..cell_start[cell2 + 1] as usize] {
-                                if j as usize > i {
-                                    consider(j as usize, slab);
+                // Same layer: pairs stored by the particle earlier in cell order; next layer
+                // (if there are at least three): all pairs.
+                let mut planes = vec![(z, 0.0, true)];
+                if nz >= 3 {
+                    planes.push(if z == nz - 1 { (0, lz, false) } else { (z + 1, 0.0, false) });
+                }
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let cell = z * layer_cells + y * nx + x;
+                        for ki in cell_start[cell] as usize..cell_start[cell + 1] as usize {
+                            let i = cell_order[ki] as usize;
+                            let pi = binned[ki];
+                            let check_i = check_exclusions && may_exclude[i];
+                            for &(zz, sz, same) in &planes {
+                                for &(yy, sy) in &y_rows[y] {
+                                    let row = zz * layer_cells + yy * nx;
+                                    for &(x0, x1, sx) in &x_runs[x] {
+                                        let mut k0 = cell_start[row + x0] as usize;
+                                        let k1 = cell_start[row + x1] as usize;
+                                        if same {
+                                            k0 = k0.max(ki + 1);
+                                        }
+                                        if k0 >= k1 {
+                                            continue;
+                                        }
+                                        let start = slab.neighbours.len();
+                                        if exact_shifts {
+                                            let q = [pi[0] - sx, pi[1] - sy, pi[2] - sz];
+                                            push_within(&mut slab.neighbours, &binned[k0..k1], k0, range2, |pj| {
+                                                [q[0] - pj[0], q[1] - pj[1], q[2] - pj[2]]
+                                            });
+                                        } else {
+                                            push_within(&mut slab.neighbours, &binned[k0..k1], k0, range2, |pj| {
+                                                bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]])
+                                            });
+                                        }
+                                        // Translate cell-order positions to storage indices,
+                                        // dropping excluded pairs.
+                                        let mut keep = start;
+                                        for n in start..slab.neighbours.len() {
+                                            let j = cell_order[slab.neighbours[n] as usize];
+                                            if !(check_i && may_exclude[j as usize] && excluded(i, j as usize)) {
+                                                slab.neighbours[keep] = j;
+                                                keep += 1;
+                                            }
+                                        }
+                                        slab.neighbours.truncate(keep);
+                                    }
                                 }
                             }
+                            slab.offsets.push(slab.neighbours.len() as u32);
                         }
-                        if let Some(zf) = forward {
-                            for &c2 in &stencil[c] {
-                                let cell2 = zf * layer_cells + c2;
-                                for &j in &cell_order[cell_start[cell2] as usize..cell_start[cell2 + 1] as usize] {
-                                    consider(j as usize, slab);
-                                }
-                            }
-                        }
-                        slab.offsets.push(slab.neighbours.len() as u32);
                     }
                 }
             }
@@ -231,6 +290,11 @@ impl NeighbourList {
         self.pos_at_build.clear();
         self.pos_at_build.extend_from_slice(pos);
         self.rebuilds += 1;
+    }
+
+    /// Positions at the last build (for displacement checks).
+    pub fn positions_at_build(&self) -> &[[f64; 3]] {
+        &self.pos_at_build
     }
 
     /// Runs `task` on every slab such that tasks running at the same time never touch the same
@@ -254,6 +318,6 @@ impl NeighbourList {
     /// Approximate heap bytes held by the list.
     pub fn heap_bytes(&self) -> usize {
         let slabs: usize = self.slabs.iter().map(|s| 4 * (s.offsets.capacity() + s.neighbours.capacity())).sum();
-        slabs + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity()) + 24 * self.pos_at_build.capacity()
+        slabs + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity()) + 24 * (self.pos_at_build.capacity() + self.binned.capacity())
     }
 }

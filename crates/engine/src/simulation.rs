@@ -76,6 +76,7 @@ pub struct Simulation {
     pool: Arc<rayon::ThreadPool>,
     built_bond_generation: u64,
     predicted: Vec<[f64; 3]>,
+    may_exclude: Vec<bool>,
     virials: Virials,
     energies: Energies,
 }
@@ -118,6 +119,7 @@ impl Simulation {
             pool: Arc::new(pool),
             built_bond_generation: u64::MAX,
             predicted: Vec::new(),
+            may_exclude: Vec::new(),
             virials: Virials::default(),
             energies: Energies::default(),
         };
@@ -186,7 +188,11 @@ impl Simulation {
         // 1. Half kick and drift of free particles; the first particle (by storage index) that
         // moves more than the skin in one step, or to a non-finite place, stops the run.
         let p = &mut sys.particles;
-        let bad = p
+        let at_build = self.nl.positions_at_build();
+        let half_skin2 = 0.25 * skin2;
+        let same_count = at_build.len() == p.len();
+        // (first particle that moved too far in one step, whether some moved > skin/2 since build)
+        let (bad, moved) = p
             .pos
             .par_iter_mut()
             .zip(p.vel.par_iter_mut())
@@ -194,21 +200,30 @@ impl Simulation {
             .zip(p.kind.par_iter().zip(p.body.par_iter()))
             .enumerate()
             .with_min_len(2048)
-            .filter_map(|(i, (((r, v), f), (&kind, &body)))| {
-                if body != NO_BODY {
-                    return None;
-                }
-                let im = inv_mass[kind as usize];
-                let mut d2 = 0.0;
-                for k in 0..3 {
-                    v[k] += h * f[k] * im;
-                    let d = dt * v[k];
-                    r[k] += d;
-                    d2 += d * d;
-                }
-                if d2 < skin2 { None } else { Some(i) }
-            })
-            .min();
+            .fold(
+                || (None::<usize>, false),
+                |(bad, moved), (i, (((r, v), f), (&kind, &body)))| {
+                    if body != NO_BODY {
+                        return (bad, moved);
+                    }
+                    let im = inv_mass[kind as usize];
+                    let mut d2 = 0.0;
+                    for k in 0..3 {
+                        v[k] += h * f[k] * im;
+                        let d = dt * v[k];
+                        r[k] += d;
+                        d2 += d * d;
+                    }
+                    let bad = if d2 < skin2 { bad } else { bad.or(Some(i)) };
+                    let moved = moved || !same_count || {
+                        let q = at_build[i];
+                        let e = [r[0] - q[0], r[1] - q[1], r[2] - q[2]];
+                        !(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= half_skin2)
+                    };
+                    (bad, moved)
+                },
+            )
+            .reduce(|| (None, false), |a, b| (match (a.0, b.0) { (Some(x), Some(y)) => Some(x.min(y)), (x, y) => x.or(y) }, a.1 || b.1));
         if let Some(i) = bad {
             return Err(self.blow_up(i));
         }
@@ -236,7 +251,8 @@ impl Simulation {
         }
         // 3. Neighbours.
         let exclusions_changed = !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
-        if exclusions_changed || self.nl.needs_rebuild(&self.system.particles.pos) {
+        let bodies_moved = !self.system.bodies.is_empty() && self.nl.needs_rebuild(&self.system.particles.pos);
+        if exclusions_changed || moved || bodies_moved {
             self.rebuild();
         }
         // 4. Forces at the new step.
@@ -290,7 +306,12 @@ impl Simulation {
         let p = &sys.particles;
         let bonds = &sys.bonds;
         let bonded_interact = self.settings.bonded_pairs_interact;
-        self.nl.build(&bx, &p.pos, |i, j| {
+        let candidate = |i: usize| p.body[i] != NO_BODY || (!bonded_interact && bonds.count_of(p.tag[i]) > 0);
+        self.may_exclude.clear();
+        if !sys.bodies.is_empty() || (!bonded_interact && !bonds.is_empty()) {
+            self.may_exclude.par_extend((0..p.len()).into_par_iter().with_min_len(4096).map(candidate));
+        }
+        self.nl.build(&bx, &p.pos, &self.may_exclude, |i, j| {
             (p.body[i] != NO_BODY && p.body[i] == p.body[j]) || (!bonded_interact && bonds.contains(p.tag[i], p.tag[j]))
         });
         self.built_bond_generation = sys.bonds.generation();
