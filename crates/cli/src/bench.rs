@@ -6,10 +6,9 @@
 //! bonded pairs excluded from the pair force (`in.polymer`, `special_bonds lj/coul 0 1 1`).
 
 use anyhow::{Context, Result};
-use biofilm_engine::{DpdForce, ParticleType, PeriodicBox, Settings, Simulation, System, setup};
+use biofilm_engine::setup::FluidSpec;
+use biofilm_engine::{Settings, Simulation};
 use clap::{Args, ValueEnum};
-use rand::SeedableRng;
-use rand::rngs::Xoshiro256PlusPlus;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -73,31 +72,13 @@ struct BenchResult {
 
 /// Builds the workload's simulation.
 pub fn build(workload: Workload, box_l: f64, seed: u64, threads: usize, skin: f64) -> Result<Simulation> {
-    let bx = PeriodicBox::cubic(box_l, 2.0)?;
-    let n_total = (3.0 * box_l.powi(3)).round() as usize;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let (types, bonded_pairs_interact) = match workload {
-        Workload::Solvent => (vec![ParticleType { name: "S".into(), mass: 1.0 }], true),
-        Workload::Polymer => (
-            vec![ParticleType { name: "S".into(), mass: 1.0 }, ParticleType { name: "P".into(), mass: 1.0 }],
-            false,
-        ),
+    let spec = match workload {
+        Workload::Solvent => FluidSpec::solvent(box_l, seed),
+        Workload::Polymer => FluidSpec::polymer(box_l, seed),
     };
-    let mut sys = System::new(bx, types)?;
-    let mut dpd = DpdForce::new(sys.types.len(), 1.0, 1.0)?;
-    dpd.set_pair(0, 0, 25.0, 4.5)?;
-    if let Workload::Polymer = workload {
-        dpd.set_pair(0, 1, 25.0, 4.5)?;
-        dpd.set_pair(1, 1, 30.0, 4.5)?;
-        let backbone = sys.bonds.add_type("backbone", 50.0, 0.7)?;
-        let n_chains = (0.1 * n_total as f64 / 100.0).round() as usize;
-        for _ in 0..n_chains {
-            setup::add_random_walk_chain(&mut sys, 100, 0.7, 1, backbone, &mut rng)?;
-        }
-    }
-    let n_solvent = n_total - sys.particles.len();
-    setup::add_random_particles(&mut sys, n_solvent, 0, &mut rng)?;
-    sys.thermalize(1.0, seed);
+    let (sys, dpd) = spec.build()?;
+    // in.polymer: special_bonds lj/coul 0 1 1 (bonded pairs feel no pair force).
+    let bonded_pairs_interact = matches!(workload, Workload::Solvent);
     let settings = Settings { dt: 0.01, seed, threads, skin, bonded_pairs_interact, ..Settings::default() };
     Ok(Simulation::new(sys, dpd, settings)?)
 }

@@ -12,7 +12,8 @@
 
 use crate::error::EngineError;
 use crate::neighbour::NeighbourList;
-use crate::noise::pair_noise;
+use crate::neighbour::Slab;
+use crate::noise::{LANES, pair_noise_lanes};
 use crate::pbc::PeriodicBox;
 use crate::tensor::Sym3;
 
@@ -141,11 +142,17 @@ impl DpdForce {
     /// energy and the virial (otherwise a zero tally, and a faster loop).
     pub fn compute(&self, nl: &NeighbourList, inp: &PairInputs, force: &mut [[f64; 3]], measure: bool) -> PairTally {
         let shared = SharedForces(force.as_mut_ptr());
-        let tallies = if measure {
-            nl.phased(|slab| self.slab_kernel::<true>(nl, slab, inp, &shared))
-        } else {
-            nl.phased(|slab| self.slab_kernel::<false>(nl, slab, inp, &shared))
-        };
+        let avx2 = has_avx2();
+        let tallies = nl.phased(|slab| match (measure, avx2) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            (true, true) => unsafe { self.slab_kernel_avx2::<true>(nl, slab, inp, &shared) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            (false, true) => unsafe { self.slab_kernel_avx2::<false>(nl, slab, inp, &shared) },
+            (true, _) => self.slab_kernel::<true>(nl, slab, inp, &shared),
+            (false, _) => self.slab_kernel::<false>(nl, slab, inp, &shared),
+        });
         let mut total = PairTally::default();
         for t in &tallies {
             total.add(t);
@@ -153,11 +160,28 @@ impl DpdForce {
         total
     }
 
+    /// The kernel compiled for AVX2. Floating-point results are identical to the baseline
+    /// build (no fused multiply-add is formed), only the integer noise runs wider.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn slab_kernel_avx2<const MEASURE: bool>(
+        &self,
+        nl: &NeighbourList,
+        slab: &Slab,
+        inp: &PairInputs,
+        shared: &SharedForces,
+    ) -> PairTally {
+        self.slab_kernel::<MEASURE>(nl, slab, inp, shared)
+    }
+
+    /// Forces of one slab's pairs, in three passes per particle i: (1) keep the neighbours
+    /// within the cutoff (branch-free compaction) and gather what the force needs, (2) draw
+    /// their noise `LANES` pairs at a time, (3) evaluate and scatter the forces.
     #[inline(always)]
     fn slab_kernel<const MEASURE: bool>(
         &self,
         nl: &NeighbourList,
-        slab: &crate::neighbour::Slab,
+        slab: &Slab,
         inp: &PairInputs,
         shared: &SharedForces,
     ) -> PairTally {
@@ -169,51 +193,86 @@ impl DpdForce {
         let order = &nl.cell_order()[slab.members.clone()];
         let mut tally = PairTally::default();
         let f = shared.0;
+        let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
+        let mut sc = Scratch::new(max_nbrs + LANES);
         for (k, &i) in order.iter().enumerate() {
             let i = i as usize;
             let pi = inp.pos[i];
+            let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
+            // Pass 1: compaction of the pairs within the cutoff.
+            let mut m = 0;
+            for &j in nbrs {
+                let pj = inp.pos[j as usize];
+                let d = inp.bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                sc.j[m] = j;
+                sc.dx[m] = d[0];
+                sc.dy[m] = d[1];
+                sc.dz[m] = d[2];
+                sc.r2[m] = r2;
+                m += (r2 < rc2 && r2 > 0.0) as usize;
+            }
+            if m == 0 {
+                continue;
+            }
             let vi = inp.vel[i];
             let ti = inp.kind[i] as usize * nt;
             let tag_i = inp.tag[i];
-            let mut fi = [0.0f64; 3];
-            let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
-            for &j in nbrs {
-                let j = j as usize;
-                let pj = inp.pos[j];
-                let d = inp.bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if r2 >= rc2 || r2 == 0.0 {
-                    continue;
-                }
-                let r = r2.sqrt();
+            for n in 0..m {
+                let j = sc.j[n] as usize;
+                let vj = inp.vel[j];
+                sc.ev[n] = sc.dx[n] * (vi[0] - vj[0]) + sc.dy[n] * (vi[1] - vj[1]) + sc.dz[n] * (vi[2] - vj[2]);
+                let t = ti + inp.kind[j] as usize;
+                sc.a[n] = self.a[t];
+                sc.g[n] = self.gamma[t];
+                sc.s[n] = self.sigma[t];
+                let tag_j = inp.tag[j];
+                sc.lo[n] = tag_i.min(tag_j);
+                sc.hi[n] = tag_i.max(tag_j);
+            }
+            // Pass 2: noise.
+            for c in (0..m).step_by(LANES) {
+                let lo: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
+                let hi: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
+                let mut out = [0.0; LANES];
+                pair_noise_lanes(inp.seed, inp.step, lo, hi, &mut out);
+                sc.theta[c..c + LANES].copy_from_slice(&out);
+            }
+            // Pass 3: force magnitudes over r (fc, fd, fr)/r, then accumulation.
+            for n in 0..m {
+                let r = sc.r2[n].sqrt();
                 let inv_r = 1.0 / r;
                 let w = 1.0 - r * inv_rc;
-                let e = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
-                let vj = inp.vel[j];
-                let ev = e[0] * (vi[0] - vj[0]) + e[1] * (vi[1] - vj[1]) + e[2] * (vi[2] - vj[2]);
-                let t = ti + inp.kind[j] as usize;
-                let theta = pair_noise(inp.seed, inp.step, tag_i, inp.tag[j]);
-                let fc = self.a[t] * w;
-                let fd = -self.gamma[t] * w * w * ev;
-                let fr = self.sigma[t] * w * theta * inv_sqrt_dt;
-                let fm = fc + fd + fr;
-                let fv = [fm * e[0], fm * e[1], fm * e[2]];
+                let fc = sc.a[n] * w;
+                let fd = -sc.g[n] * w * w * sc.ev[n] * inv_r;
+                let fr = sc.s[n] * w * sc.theta[n] * inv_sqrt_dt;
+                sc.fc[n] = fc * inv_r;
+                sc.fd[n] = fd * inv_r;
+                sc.fr[n] = fr * inv_r;
+                if MEASURE {
+                    tally.energy += 0.5 * sc.a[n] * rc * w * w;
+                }
+            }
+            let mut fi = [0.0f64; 3];
+            for n in 0..m {
+                let s = sc.fc[n] + sc.fd[n] + sc.fr[n];
+                let fv = [s * sc.dx[n], s * sc.dy[n], s * sc.dz[n]];
                 fi[0] += fv[0];
                 fi[1] += fv[1];
                 fi[2] += fv[2];
                 // SAFETY: j lies in this slab or the next one (see `neighbour`), which no
                 // concurrently running task of the same phase touches.
                 unsafe {
-                    let fj = &mut *f.add(j);
+                    let fj = &mut *f.add(sc.j[n] as usize);
                     fj[0] -= fv[0];
                     fj[1] -= fv[1];
                     fj[2] -= fv[2];
                 }
                 if MEASURE {
-                    tally.energy += 0.5 * self.a[t] * rc * w * w;
-                    tally.conservative.add_outer(d, fc * inv_r);
-                    tally.dissipative.add_outer(d, fd * inv_r);
-                    tally.random.add_outer(d, fr * inv_r);
+                    let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
+                    tally.conservative.add_outer(d, sc.fc[n]);
+                    tally.dissipative.add_outer(d, sc.fd[n]);
+                    tally.random.add_outer(d, sc.fr[n]);
                 }
             }
             // SAFETY: i belongs to this slab.
@@ -226,4 +285,56 @@ impl DpdForce {
         }
         tally
     }
+}
+
+/// Per-slab work arrays of the kernel, one entry per neighbour of the current particle.
+struct Scratch {
+    j: Vec<u32>,
+    dx: Vec<f64>,
+    dy: Vec<f64>,
+    dz: Vec<f64>,
+    r2: Vec<f64>,
+    ev: Vec<f64>,
+    a: Vec<f64>,
+    g: Vec<f64>,
+    s: Vec<f64>,
+    lo: Vec<u32>,
+    hi: Vec<u32>,
+    theta: Vec<f64>,
+    fc: Vec<f64>,
+    fd: Vec<f64>,
+    fr: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        let z = vec![0.0; n];
+        Self {
+            j: vec![0; n],
+            dx: z.clone(),
+            dy: z.clone(),
+            dz: z.clone(),
+            r2: z.clone(),
+            ev: z.clone(),
+            a: z.clone(),
+            g: z.clone(),
+            s: z.clone(),
+            lo: vec![0; n],
+            hi: vec![0; n],
+            theta: z.clone(),
+            fc: z.clone(),
+            fd: z.clone(),
+            fr: z,
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn has_avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn has_avx2() -> bool {
+    false
 }

@@ -120,6 +120,15 @@ impl NeighbourList {
         &self.cell_order
     }
 
+    /// Every stored pair (i, j) as storage indices, each pair once.
+    pub fn pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.slabs.iter().flat_map(move |slab| {
+            self.cell_order[slab.members.clone()].iter().enumerate().flat_map(move |(k, &i)| {
+                slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize].iter().map(move |&j| (i as usize, j as usize))
+            })
+        })
+    }
+
     /// Total number of stored pairs.
     pub fn pair_count(&self) -> usize {
         self.slabs.iter().map(|s| s.neighbours.len()).sum()

@@ -72,3 +72,59 @@ mod tests {
         assert!((c_pair / nf).abs() < 5.0 / nf.sqrt(), "pair correlation {}", c_pair / nf);
     }
 }
+
+/// Number of pairs whose noise [`pair_noise_lanes`] computes at once.
+pub const LANES: usize = 8;
+
+/// [`pair_noise`] for `LANES` pairs at once, `lo[l] < hi[l]` being the tags of pair `l`:
+/// Philox4x32-10 written lane-wise so that the compiler can keep the lanes in SIMD registers.
+/// Bit-identical to `LANES` calls of [`pair_noise`] (a test checks it).
+#[inline(always)]
+pub fn pair_noise_lanes(seed: u64, step: u64, lo: &[u32; LANES], hi: &[u32; LANES], out: &mut [f64; LANES]) {
+    const M0: u32 = 0xD251_1F53;
+    const M1: u32 = 0xCD9E_8D57;
+    const W0: u32 = 0x9E37_79B9;
+    const W1: u32 = 0xBB67_AE85;
+    let mut key = [seed as u32, (seed >> 32) as u32];
+    let (mut x0, mut x1) = (*lo, *hi);
+    let mut x2 = [step as u32; LANES];
+    let mut x3 = [(step >> 32) as u32; LANES];
+    for round in 0..10 {
+        if round > 0 {
+            key[0] = key[0].wrapping_add(W0);
+            key[1] = key[1].wrapping_add(W1);
+        }
+        let mut n = [[0u32; LANES]; 4];
+        for l in 0..LANES {
+            let p0 = u64::from(x0[l]) * u64::from(M0);
+            let p1 = u64::from(x2[l]) * u64::from(M1);
+            n[0][l] = (p1 >> 32) as u32 ^ x1[l] ^ key[0];
+            n[1][l] = x2[l].wrapping_mul(M1);
+            n[2][l] = (p0 >> 32) as u32 ^ x3[l] ^ key[1];
+            n[3][l] = x0[l].wrapping_mul(M0);
+        }
+        [x0, x1, x2, x3] = n;
+    }
+    for l in 0..LANES {
+        let u = (x0[l] as f64 + 0.5) * (1.0 / 4_294_967_296.0);
+        out[l] = SQRT3 * (2.0 * u - 1.0);
+    }
+}
+
+#[cfg(test)]
+mod lane_tests {
+    use super::*;
+
+    #[test]
+    fn lanes_match_scalar() {
+        for step in [0u64, 1, 77, u32::MAX as u64 + 5] {
+            let lo: [u32; LANES] = std::array::from_fn(|l| (l * 7919) as u32);
+            let hi: [u32; LANES] = std::array::from_fn(|l| (l * 7919 + 13 + l * l) as u32 + 1);
+            let mut out = [0.0; LANES];
+            pair_noise_lanes(0xDEAD_BEEF_1234, step, &lo, &hi, &mut out);
+            for l in 0..LANES {
+                assert_eq!(out[l].to_bits(), pair_noise(0xDEAD_BEEF_1234, step, lo[l], hi[l]).to_bits());
+            }
+        }
+    }
+}

@@ -56,13 +56,12 @@ impl PeriodicBox {
     /// neighbour-list rebuild and move less than half a skin in between.
     #[inline(always)]
     pub fn minimum_image(&self, mut d: [f64; 3]) -> [f64; 3] {
+        // Branch-free: subtract L where d > L/2, add L where d < −L/2.
         for k in 0..3 {
             let l = self.lengths[k];
-            if d[k] > 0.5 * l {
-                d[k] -= l;
-            } else if d[k] < -0.5 * l {
-                d[k] += l;
-            }
+            let up = (d[k] > 0.5 * l) as u8 as f64;
+            let down = (d[k] < -0.5 * l) as u8 as f64;
+            d[k] -= (up - down) * l;
         }
         d
     }

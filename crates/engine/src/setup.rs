@@ -39,3 +39,119 @@ pub fn add_random_walk_chain(
     }
     Ok(tags)
 }
+
+/// Parameters of the reference DPD systems of `../shared/bench/lammps` (`in.solvent`,
+/// `in.polymer`): a fluid at density `rho` with A = `a`, γ = `gamma`, kBT = 1, rc = 1, and
+/// optionally a fraction of the beads in freely jointed chains.
+#[derive(Clone, Debug)]
+pub struct FluidSpec {
+    /// Cubic box edge (rc).
+    pub box_l: f64,
+    /// Number density.
+    pub rho: f64,
+    /// Solvent–solvent and solvent–polymer repulsion A.
+    pub a: f64,
+    /// Polymer–polymer repulsion A.
+    pub a_pp: f64,
+    /// Friction γ for every pair.
+    pub gamma: f64,
+    /// Fraction of the beads in chains.
+    pub polymer_fraction: f64,
+    /// Beads per chain.
+    pub chain_length: usize,
+    /// Backbone bond stiffness K (U = K (l − l0)²).
+    pub bond_k: f64,
+    /// Backbone rest length l0 (also the random-walk step).
+    pub bond_l0: f64,
+    /// Seed of positions and velocities.
+    pub seed: u64,
+}
+
+impl FluidSpec {
+    /// The `in.solvent` system: ρ = 3, A = 25, γ = 4.5, no chains.
+    pub fn solvent(box_l: f64, seed: u64) -> Self {
+        Self { box_l, rho: 3.0, a: 25.0, a_pp: 30.0, gamma: 4.5, polymer_fraction: 0.0, chain_length: 100, bond_k: 50.0, bond_l0: 0.7, seed }
+    }
+
+    /// The `in.polymer` system: the solvent with 10 % of the beads in chains of 100, K = 50,
+    /// l0 = 0.7, A_pp = 30.
+    pub fn polymer(box_l: f64, seed: u64) -> Self {
+        Self { polymer_fraction: 0.1, ..Self::solvent(box_l, seed) }
+    }
+
+    /// Builds the system (types `S` and `P`, bond type `backbone`), thermalised at kBT = 1,
+    /// and its pair force.
+    pub fn build(&self) -> Result<(System, crate::DpdForce), EngineError> {
+        use rand::SeedableRng;
+        let bx = crate::PeriodicBox::cubic(self.box_l, 2.0)?;
+        let n_total = (self.rho * self.box_l.powi(3)).round() as usize;
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(self.seed);
+        let types = vec![
+            crate::ParticleType { name: "S".into(), mass: 1.0 },
+            crate::ParticleType { name: "P".into(), mass: 1.0 },
+        ];
+        let mut sys = System::new(bx, types)?;
+        let mut dpd = crate::DpdForce::new(2, 1.0, 1.0)?;
+        dpd.set_pair(0, 0, self.a, self.gamma)?;
+        dpd.set_pair(0, 1, self.a, self.gamma)?;
+        dpd.set_pair(1, 1, self.a_pp, self.gamma)?;
+        let backbone = sys.bonds.add_type("backbone", self.bond_k, self.bond_l0)?;
+        let n_chains = (self.polymer_fraction * n_total as f64 / self.chain_length as f64).round() as usize;
+        for _ in 0..n_chains {
+            add_random_walk_chain(&mut sys, self.chain_length, self.bond_l0, 1, backbone, &mut rng)?;
+        }
+        let n_solvent = n_total.saturating_sub(sys.particles.len());
+        add_random_particles(&mut sys, n_solvent, 0, &mut rng)?;
+        sys.thermalize(1.0, self.seed);
+        Ok((sys, dpd))
+    }
+}
+
+/// `n` points spread evenly over the surface of a sphero-cylinder (a cylinder of radius
+/// `radius` and length `length` along z, capped by two hemispheres), centred at the origin.
+///
+/// The surface area of both the cylinder and the caps is uniform in the axial coordinate
+/// (2πR per unit length, Archimedes' hat-box theorem), so points at equally spaced z on a
+/// golden-angle spiral cover the whole surface evenly.
+pub fn spherocylinder_shell(radius: f64, length: f64, n: usize) -> Vec<[f64; 3]> {
+    let height = length + 2.0 * radius;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|k| {
+            let z = -0.5 * height + (k as f64 + 0.5) / n as f64 * height;
+            let over = (z.abs() - 0.5 * length).max(0.0);
+            let rho = (radius * radius - over * over).max(0.0).sqrt();
+            let phi = k as f64 * golden;
+            [rho * phi.cos(), rho * phi.sin(), z]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shell_points_lie_on_the_surface_and_are_spread() {
+        let (r, l) = (2.0, 5.0);
+        let pts = spherocylinder_shell(r, l, 440);
+        for p in &pts {
+            // Distance from the axis segment equals the radius.
+            let zc = p[2].clamp(-0.5 * l, 0.5 * l);
+            let d = (p[0] * p[0] + p[1] * p[1] + (p[2] - zc).powi(2)).sqrt();
+            assert!((d - r).abs() < 1e-9, "{p:?} at distance {d}");
+        }
+        // Nearest-neighbour spacing close to sqrt(area / n) ≈ 0.51 everywhere.
+        let area = 2.0 * std::f64::consts::PI * r * l + 4.0 * std::f64::consts::PI * r * r;
+        let a = (area / 440.0).sqrt();
+        for (i, p) in pts.iter().enumerate() {
+            let nn = pts
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nn > 0.5 * a && nn < 1.5 * a, "bead {i}: nearest neighbour at {nn}, spacing {a}");
+        }
+    }
+}

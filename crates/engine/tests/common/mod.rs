@@ -1,0 +1,68 @@
+//! Helpers shared by the engine's integration tests.
+#![allow(dead_code)]
+
+use biofilm_engine::setup::{FluidSpec, spherocylinder_shell};
+use biofilm_engine::{DpdForce, Settings, Simulation, System};
+
+/// Mean and standard error of the mean from `n_blocks` block averages (the blocks must be
+/// longer than the correlation time; the tests choose them so).
+pub fn block_mean_err(x: &[f64], n_blocks: usize) -> (f64, f64) {
+    let len = x.len() / n_blocks;
+    let blocks: Vec<f64> = (0..n_blocks).map(|b| x[b * len..(b + 1) * len].iter().sum::<f64>() / len as f64).collect();
+    let mean = blocks.iter().sum::<f64>() / n_blocks as f64;
+    let var = blocks.iter().map(|b| (b - mean).powi(2)).sum::<f64>() / (n_blocks - 1) as f64;
+    (mean, (var / n_blocks as f64).sqrt())
+}
+
+/// The reference solvent (ρ = 3, A = 25, γ = 4.5) in a cubic box of edge `l`.
+pub fn solvent(l: f64, dt: f64, threads: usize, seed: u64) -> Simulation {
+    let (sys, dpd) = FluidSpec::solvent(l, seed).build().unwrap();
+    Simulation::new(sys, dpd, Settings { dt, threads, seed, ..Settings::default() }).unwrap()
+}
+
+/// Adds `n` rigid sphero-cylinder shells (radius `r`, cylinder length `lc`, `beads` beads of
+/// type `kind`) at random-ish, well separated positions given by `centres`, with their axes
+/// along a few different directions.
+pub fn add_shells(sys: &mut System, centres: &[[f64; 3]], r: f64, lc: f64, beads: usize, kind: u16) {
+    let shell = spherocylinder_shell(r, lc, beads);
+    for (n, c) in centres.iter().enumerate() {
+        // Rotate the z axis towards one of a few directions.
+        let axis = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.6, 0.0, 0.8]][n % 4];
+        let tags: Vec<u32> = shell
+            .iter()
+            .map(|p| {
+                let q = rotate_z_to(*p, axis);
+                sys.add_particle([c[0] + q[0], c[1] + q[1], c[2] + q[2]], kind).unwrap()
+            })
+            .collect();
+        sys.add_body(tags).unwrap();
+    }
+}
+
+fn rotate_z_to(p: [f64; 3], a: [f64; 3]) -> [f64; 3] {
+    // Rotation taking (0,0,1) to a, about the axis z × a.
+    let (c, axis) = (a[2], [-a[1], a[0], 0.0]);
+    let s = (axis[0] * axis[0] + axis[1] * axis[1]).sqrt();
+    if s < 1e-12 {
+        return if c > 0.0 { p } else { [p[0], -p[1], -p[2]] };
+    }
+    let k = [axis[0] / s, axis[1] / s, 0.0];
+    let kxp = [k[1] * p[2] - k[2] * p[1], k[2] * p[0] - k[0] * p[2], k[0] * p[1] - k[1] * p[0]];
+    let kdp = k[0] * p[0] + k[1] * p[1] + k[2] * p[2];
+    std::array::from_fn(|i| p[i] * c + kxp[i] * s + k[i] * kdp * (1.0 - c))
+}
+
+/// A polymer solution (10 % of beads in chains of 100, bonded pairs excluded) of edge `l` with
+/// two rigid shells, for tests that need every kind of interaction at once.
+pub fn everything(l: f64, threads: usize, seed: u64) -> Simulation {
+    let (mut sys, dpd) = mixed_system(l, seed);
+    sys.thermalize(1.0, seed);
+    Simulation::new(sys, dpd, Settings { dt: 0.01, threads, seed, bonded_pairs_interact: false, ..Settings::default() }).unwrap()
+}
+
+/// The system of [`everything`], before thermalisation.
+pub fn mixed_system(l: f64, seed: u64) -> (System, DpdForce) {
+    let (mut sys, dpd) = FluidSpec::polymer(l, seed).build().unwrap();
+    add_shells(&mut sys, &[[0.25 * l, 0.25 * l, 0.3 * l], [0.7 * l, 0.6 * l, 0.75 * l]], 1.0, 1.0, 60, 1);
+    (sys, dpd)
+}

@@ -1,0 +1,54 @@
+//! Exact reproducibility and momentum conservation with every interaction present: DPD pairs,
+//! bonds (with bonded pairs excluded from the pair force, bonds added and removed mid-run) and
+//! rigid bodies.
+
+mod common;
+
+use biofilm_engine::thermo::total_momentum;
+use biofilm_engine::Simulation;
+
+fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
+    let p = &sim.system.particles;
+    let mut out = vec![[0u64; 6]; p.len()];
+    for i in 0..p.len() {
+        let (r, v) = (p.pos[i], p.vel[i]);
+        out[p.tag[i] as usize] = [r[0], r[1], r[2], v[0], v[1], v[2]].map(f64::to_bits);
+    }
+    out
+}
+
+fn run_with_topology_changes(threads: usize) -> Simulation {
+    let mut sim = common::everything(8.0, threads, 11);
+    sim.run(150).unwrap();
+    // A bond between the first beads of the two chains, and one backbone bond removed.
+    sim.system.bonds.add(0, 100, 0).unwrap();
+    sim.system.bonds.remove(10, 11).unwrap();
+    sim.run(150).unwrap();
+    sim
+}
+
+#[test]
+fn same_trajectory_on_one_and_two_threads() {
+    let a = run_with_topology_changes(1);
+    let b = run_with_topology_changes(2);
+    assert!(a.neighbour_list().rebuilds() > 10, "the run must cross many rebuilds and re-sorts");
+    assert_eq!(snapshot(&a), snapshot(&b), "trajectories differ between 1 and 2 threads");
+    let (ta, tb) = (a.thermo(), b.thermo());
+    assert_eq!(ta.pressure().to_bits(), tb.pressure().to_bits());
+}
+
+#[test]
+fn total_momentum_is_conserved_to_round_off() {
+    let mut sim = common::everything(8.0, 2, 5);
+    let p0 = total_momentum(&sim.system);
+    let n = sim.system.particles.len() as f64;
+    for _ in 0..10 {
+        sim.run(100).unwrap();
+        let p = total_momentum(&sim.system);
+        for k in 0..3 {
+            // Round-off: about 1e-16 per particle and step, accumulating as a random walk.
+            let bound = 1e-16 * (n * 1000.0).sqrt() * 100.0;
+            assert!((p[k] - p0[k]).abs() < bound, "momentum drifted from {p0:?} to {p:?} (bound {bound:e})");
+        }
+    }
+}
