@@ -92,7 +92,8 @@ fn peak_rss_bytes() -> Option<f64> {
 
 /// Runs the benchmark and prints one JSON object.
 pub fn run(args: &BenchArgs) -> Result<()> {
-    let mut sim = build(args.workload, args.box_l, args.seed, args.threads, args.skin).context("building the workload")?;
+    let mut sim =
+        build(args.workload, args.box_l, args.seed, args.threads, args.skin).context("building the workload")?;
     sim.run(args.warmup)?;
     let rebuilds0 = sim.neighbour_list().rebuilds();
     let every = args.sample_every.max(1);

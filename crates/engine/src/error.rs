@@ -30,10 +30,6 @@ pub enum EngineError {
 impl EngineError {
     /// Shorthand for [`EngineError::InvalidParameter`].
     pub fn invalid(field: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> Self {
-        Self::InvalidParameter {
-            field: field.into(),
-            value: value.to_string(),
-            allowed: allowed.into(),
-        }
+        Self::InvalidParameter { field: field.into(), value: value.to_string(), allowed: allowed.into() }
     }
 }

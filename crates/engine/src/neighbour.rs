@@ -124,7 +124,9 @@ impl NeighbourList {
     pub fn pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         self.slabs.iter().flat_map(move |slab| {
             self.cell_order[slab.members.clone()].iter().enumerate().flat_map(move |(k, &i)| {
-                slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize].iter().map(move |&j| (i as usize, j as usize))
+                slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize]
+                    .iter()
+                    .map(move |&j| (i as usize, j as usize))
             })
         })
     }
@@ -141,14 +143,14 @@ impl NeighbourList {
             return true;
         }
         let limit = 0.25 * self.skin * self.skin;
-        pos.par_iter()
-            .zip(self.pos_at_build.par_iter())
-            .with_min_len(4096)
-            .any(|(p, q)| {
-                let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-                // Written so that NaN also asks for a rebuild.
-                !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= limit)
-            })
+        pos.par_iter().zip(self.pos_at_build.par_iter()).with_min_len(4096).any(|(p, q)| {
+            let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+            // Written so that NaN also asks for a rebuild.
+            {
+                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                d2.is_nan() || d2 > limit
+            }
+        })
     }
 
     /// Bins the (wrapped) positions into cells and returns the storage indices in cell order,
@@ -327,6 +329,8 @@ impl NeighbourList {
     /// Approximate heap bytes held by the list.
     pub fn heap_bytes(&self) -> usize {
         let slabs: usize = self.slabs.iter().map(|s| 4 * (s.offsets.capacity() + s.neighbours.capacity())).sum();
-        slabs + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity()) + 24 * (self.pos_at_build.capacity() + self.binned.capacity())
+        slabs
+            + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity())
+            + 24 * (self.pos_at_build.capacity() + self.binned.capacity())
     }
 }

@@ -28,10 +28,7 @@ impl PeriodicBox {
                 ));
             }
         }
-        Ok(Self {
-            lengths,
-            inverse: lengths.map(|l| 1.0 / l),
-        })
+        Ok(Self { lengths, inverse: lengths.map(|l| 1.0 / l) })
     }
 
     /// A cubic box of edge `l`.

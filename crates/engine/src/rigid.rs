@@ -166,7 +166,11 @@ impl RigidBody {
     /// A body at rest from bead tags, their unwrapped positions and their masses.
     pub fn new(members: Vec<u32>, positions: &[Vec3], masses: &[f64]) -> Result<Self, EngineError> {
         if members.len() < 2 || positions.len() != members.len() || masses.len() != members.len() {
-            return Err(EngineError::invalid("body.members", members.len(), "at least two beads, each with a position and a mass"));
+            return Err(EngineError::invalid(
+                "body.members",
+                members.len(),
+                "at least two beads, each with a position and a mass",
+            ));
         }
         let mass: f64 = masses.iter().sum();
         let mut com = [0.0; 3];

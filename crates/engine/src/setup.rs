@@ -5,9 +5,18 @@ use crate::system::System;
 use rand::RngExt;
 
 /// Adds `n` particles of type `kind` at uniformly random positions.
-pub fn add_random_particles(sys: &mut System, n: usize, kind: u16, rng: &mut impl RngExt) -> Result<Vec<u32>, EngineError> {
+pub fn add_random_particles(
+    sys: &mut System,
+    n: usize,
+    kind: u16,
+    rng: &mut impl RngExt,
+) -> Result<Vec<u32>, EngineError> {
     let l = sys.bx.lengths();
-    (0..n).map(|_| sys.add_particle([rng.random::<f64>() * l[0], rng.random::<f64>() * l[1], rng.random::<f64>() * l[2]], kind)).collect()
+    (0..n)
+        .map(|_| {
+            sys.add_particle([rng.random::<f64>() * l[0], rng.random::<f64>() * l[1], rng.random::<f64>() * l[2]], kind)
+        })
+        .collect()
 }
 
 /// Adds a freely jointed chain of `n` beads of type `kind` starting at a random point, with
@@ -70,7 +79,18 @@ pub struct FluidSpec {
 impl FluidSpec {
     /// The `in.solvent` system: ρ = 3, A = 25, γ = 4.5, no chains.
     pub fn solvent(box_l: f64, seed: u64) -> Self {
-        Self { box_l, rho: 3.0, a: 25.0, a_pp: 30.0, gamma: 4.5, polymer_fraction: 0.0, chain_length: 100, bond_k: 50.0, bond_l0: 0.7, seed }
+        Self {
+            box_l,
+            rho: 3.0,
+            a: 25.0,
+            a_pp: 30.0,
+            gamma: 4.5,
+            polymer_fraction: 0.0,
+            chain_length: 100,
+            bond_k: 50.0,
+            bond_l0: 0.7,
+            seed,
+        }
     }
 
     /// The `in.polymer` system: the solvent with 10 % of the beads in chains of 100, K = 50,

@@ -95,7 +95,11 @@ impl Simulation {
         let range = dpd.cutoff() + settings.skin;
         for (k, &l) in system.bx.lengths().iter().enumerate() {
             if l < 2.0 * dpd.cutoff() {
-                return Err(EngineError::invalid(["box.lx", "box.ly", "box.lz"][k], l, format!("at least twice the cutoff, {}", 2.0 * dpd.cutoff())));
+                return Err(EngineError::invalid(
+                    ["box.lx", "box.ly", "box.lz"][k],
+                    l,
+                    format!("at least twice the cutoff, {}", 2.0 * dpd.cutoff()),
+                ));
             }
             if l < 2.0 * range {
                 return Err(EngineError::invalid(
@@ -105,10 +109,9 @@ impl Simulation {
                 ));
             }
         }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(settings.threads)
-            .build()
-            .map_err(|e| EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})")))?;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(settings.threads).build().map_err(|e| {
+            EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
+        })?;
         let nl = NeighbourList::new(&system.bx, dpd.cutoff(), settings.skin);
         let mut sim = Self {
             system,
@@ -218,12 +221,26 @@ impl Simulation {
                     let moved = moved || !same_count || {
                         let q = at_build[i];
                         let e = [r[0] - q[0], r[1] - q[1], r[2] - q[2]];
-                        !(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= half_skin2)
+                        {
+                            let e2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+                            e2.is_nan() || e2 > half_skin2
+                        }
                     };
                     (bad, moved)
                 },
             )
-            .reduce(|| (None, false), |a, b| (match (a.0, b.0) { (Some(x), Some(y)) => Some(x.min(y)), (x, y) => x.or(y) }, a.1 || b.1));
+            .reduce(
+                || (None, false),
+                |a, b| {
+                    (
+                        match (a.0, b.0) {
+                            (Some(x), Some(y)) => Some(x.min(y)),
+                            (x, y) => x.or(y),
+                        },
+                        a.1 || b.1,
+                    )
+                },
+            );
         if let Some(i) = bad {
             return Err(self.blow_up(i));
         }
@@ -234,9 +251,17 @@ impl Simulation {
         }
         for b in &sys.bodies {
             let d2: f64 = b.vel.iter().map(|v| (v * dt).powi(2)).sum();
-            if !(d2 < skin2) {
+            if d2.is_nan() || d2 >= skin2 {
                 let tag = b.members[0];
-                return Err(EngineError::BlowUp { step: self.step, tag, what: format!("(first bead of its rigid body) moved {:.3} rc in one step, more than the skin {}", d2.sqrt(), self.settings.skin) });
+                return Err(EngineError::BlowUp {
+                    step: self.step,
+                    tag,
+                    what: format!(
+                        "(first bead of its rigid body) moved {:.3} rc in one step, more than the skin {}",
+                        d2.sqrt(),
+                        self.settings.skin
+                    ),
+                });
             }
         }
         // 2. Velocities seen by the dissipative force.
@@ -250,7 +275,8 @@ impl Simulation {
             });
         }
         // 3. Neighbours.
-        let exclusions_changed = !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
+        let exclusions_changed =
+            !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
         let bodies_moved = !self.system.bodies.is_empty() && self.nl.needs_rebuild(&self.system.particles.pos);
         if exclusions_changed || moved || bodies_moved {
             self.rebuild();
@@ -285,7 +311,10 @@ impl Simulation {
         let p = &self.system.particles;
         let d: f64 = p.vel[i].iter().map(|v| (v * self.settings.dt).powi(2)).sum::<f64>().sqrt();
         let what = if d.is_finite() && p.pos[i].iter().all(|x| x.is_finite()) {
-            format!("moved {d:.3} rc in one step, more than the skin {} (velocity {:?}, force {:?})", self.settings.skin, p.vel[i], p.force[i])
+            format!(
+                "moved {d:.3} rc in one step, more than the skin {} (velocity {:?}, force {:?})",
+                self.settings.skin, p.vel[i], p.force[i]
+            )
         } else {
             format!("has a non-finite position or velocity (position {:?}, velocity {:?})", p.pos[i], p.vel[i])
         };
@@ -299,7 +328,7 @@ impl Simulation {
         let p = &mut sys.particles;
         p.pos.par_iter_mut().zip(p.image.par_iter_mut()).with_min_len(4096).for_each(|(r, img)| bx.wrap(r, img));
         let every = self.settings.sort_every;
-        if every > 0 && self.nl.rebuilds() % every == 0 {
+        if every > 0 && self.nl.rebuilds().is_multiple_of(every) {
             let order = self.nl.sort_order(&bx, &p.pos);
             p.permute(&order);
         }
@@ -340,7 +369,13 @@ impl Simulation {
             rigid += b.gather_forces(&sys.particles);
         }
         if measure {
-            self.virials = Virials { conservative: pair.conservative, dissipative: pair.dissipative, random: pair.random, bonds: bonds.virial, rigid };
+            self.virials = Virials {
+                conservative: pair.conservative,
+                dissipative: pair.dissipative,
+                random: pair.random,
+                bonds: bonds.virial,
+                rigid,
+            };
             self.energies = Energies { pair: pair.energy, bonds: bonds.energy };
         }
     }

@@ -132,7 +132,8 @@ impl System {
             }
             total_mass += b.mass;
             let rot = crate::rigid::rotation_matrix(b.quat);
-            let wb: [f64; 3] = std::array::from_fn(|k| if b.inertia[k] > 0.0 { (kt / b.inertia[k]).sqrt() * gauss() } else { 0.0 });
+            let wb: [f64; 3] =
+                std::array::from_fn(|k| if b.inertia[k] > 0.0 { (kt / b.inertia[k]).sqrt() * gauss() } else { 0.0 });
             let ws: [f64; 3] = std::array::from_fn(|r| rot[r][0] * wb[0] + rot[r][1] * wb[1] + rot[r][2] * wb[2]);
             b.set_omega(ws);
         }

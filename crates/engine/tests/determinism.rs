@@ -4,8 +4,8 @@
 
 mod common;
 
-use biofilm_engine::thermo::total_momentum;
 use biofilm_engine::Simulation;
+use biofilm_engine::thermo::total_momentum;
 
 fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
     let p = &sim.system.particles;

@@ -57,7 +57,8 @@ fn rotate_z_to(p: [f64; 3], a: [f64; 3]) -> [f64; 3] {
 pub fn everything(l: f64, threads: usize, seed: u64) -> Simulation {
     let (mut sys, dpd) = mixed_system(l, seed);
     sys.thermalize(1.0, seed);
-    Simulation::new(sys, dpd, Settings { dt: 0.01, threads, seed, bonded_pairs_interact: false, ..Settings::default() }).unwrap()
+    Simulation::new(sys, dpd, Settings { dt: 0.01, threads, seed, bonded_pairs_interact: false, ..Settings::default() })
+        .unwrap()
 }
 
 /// The system of [`everything`], before thermalisation.

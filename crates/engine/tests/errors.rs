@@ -1,0 +1,91 @@
+//! Bad input is refused with a message that names the field and what is allowed; a blow-up
+//! stops the run with the step and the particle.
+
+mod common;
+
+use biofilm_engine::setup::FluidSpec;
+use biofilm_engine::{DpdForce, EngineError, ParticleType, PeriodicBox, Settings, Simulation, System};
+
+fn message(e: EngineError) -> String {
+    e.to_string()
+}
+
+fn solvent_with(settings: Settings) -> Result<Simulation, EngineError> {
+    let (sys, dpd) = FluidSpec::solvent(5.0, 1).build()?;
+    Simulation::new(sys, dpd, settings)
+}
+
+#[test]
+fn non_positive_time_step_is_refused() {
+    for dt in [0.0, -0.01, f64::NAN] {
+        let m = message(solvent_with(Settings { dt, ..Settings::default() }).err().expect("dt must be refused"));
+        assert!(m.contains("`dt`") && m.contains("positive"), "{m}");
+    }
+}
+
+#[test]
+fn negative_friction_is_refused() {
+    let mut dpd = DpdForce::new(1, 1.0, 1.0).unwrap();
+    let m = message(dpd.set_pair(0, 0, 25.0, -1.0).unwrap_err());
+    assert!(m.contains("gamma[0][0]") && m.contains("γ ≥ 0"), "{m}");
+}
+
+#[test]
+fn box_shorter_than_two_cutoffs_is_refused() {
+    let m = message(PeriodicBox::new([5.0, 1.5, 5.0], 2.0).unwrap_err());
+    assert!(m.contains("box.ly") && m.contains("at least 2"), "{m}");
+    // A box that fits the cutoff but not cutoff + skin names the skin.
+    let bx = PeriodicBox::cubic(2.4, 2.0).unwrap();
+    let sys = System::new(bx, vec![ParticleType { name: "S".into(), mass: 1.0 }]).unwrap();
+    let m = message(Simulation::new(sys, DpdForce::new(1, 1.0, 1.0).unwrap(), Settings::default()).err().unwrap());
+    assert!(m.contains("`skin`"), "{m}");
+}
+
+#[test]
+fn unknown_particle_type_is_refused() {
+    let (mut sys, _) = FluidSpec::solvent(5.0, 1).build().unwrap();
+    let m = message(sys.type_index("Q").unwrap_err());
+    assert!(m.contains("Q") && m.contains("\"S\"") && m.contains("\"P\""), "{m}");
+    let m = message(sys.add_particle([1.0, 1.0, 1.0], 7).unwrap_err());
+    assert!(m.contains("particle type") && m.contains("below 2"), "{m}");
+}
+
+#[test]
+fn bad_mass_threads_lambda_and_bond_constants_are_refused() {
+    let bx = PeriodicBox::cubic(5.0, 2.0).unwrap();
+    let m = message(System::new(bx, vec![ParticleType { name: "S".into(), mass: 0.0 }]).unwrap_err());
+    assert!(m.contains("types.S.mass"), "{m}");
+    let m = message(solvent_with(Settings { threads: 0, ..Settings::default() }).err().unwrap());
+    assert!(m.contains("`threads`"), "{m}");
+    let m = message(solvent_with(Settings { lambda: 1.5, ..Settings::default() }).err().unwrap());
+    assert!(m.contains("`lambda`") && m.contains("[0, 1]"), "{m}");
+    let (mut sys, _) = FluidSpec::solvent(5.0, 1).build().unwrap();
+    let m = message(sys.bonds.add_type("crosslink", -3.0, 0.5).unwrap_err());
+    assert!(m.contains("crosslink.k"), "{m}");
+    let m = message(sys.bonds.add(3, 3, 0).unwrap_err());
+    assert!(m.contains("two different tags"), "{m}");
+}
+
+#[test]
+fn a_particle_moving_more_than_the_skin_stops_the_run() {
+    let mut sim = solvent_with(Settings::default()).unwrap();
+    sim.run(10).unwrap();
+    let i = sim.system.particles.index_of(42);
+    sim.system.particles.vel[i] = [80.0, 0.0, 0.0];
+    match sim.advance(false).unwrap_err() {
+        EngineError::BlowUp { step, tag, what } => {
+            assert_eq!((step, tag), (10, 42));
+            assert!(what.contains("more than the skin"), "{what}");
+        }
+        e => panic!("unexpected error {e}"),
+    }
+}
+
+#[test]
+fn a_non_finite_velocity_stops_the_run() {
+    let mut sim = solvent_with(Settings::default()).unwrap();
+    let i = sim.system.particles.index_of(7);
+    sim.system.particles.vel[i][1] = f64::NAN;
+    let m = message(sim.run(3).unwrap_err());
+    assert!(m.contains("step 0") && m.contains("tag 7") && m.contains("non-finite"), "{m}");
+}
