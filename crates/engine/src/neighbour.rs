@@ -8,8 +8,9 @@
 //! Each particle's force is then accumulated in an order fixed by the list alone: results are
 //! bit-identical for any number of threads.
 //!
-//! The list is rebuilt only when some particle has moved more than half the skin since the
-//! last build ([`NeighbourList::needs_rebuild`]); rebuilds are counted.
+//! The list is rebuilt when the two largest displacements since the last build add up to more
+//! than the skin (no pair can then have closed in from beyond `cutoff + skin` to within
+//! `cutoff`); rebuilds are counted.
 
 use crate::pbc::PeriodicBox;
 use rayon::prelude::*;
@@ -58,6 +59,39 @@ fn push_within(out: &mut Vec<u32>, cand: &[[f64; 3]], k0: usize, range2: f64, se
     // SAFETY: the first `len` elements are initialised: the old ones, and every accepted
     // candidate was written at its slot before `len` advanced past it.
     unsafe { out.set_len(len) };
+}
+
+/// The two largest squared displacements seen so far (NaN counts as infinitely large).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Top2(pub [f64; 2]);
+
+impl Top2 {
+    /// Includes displacement `d`.
+    #[inline(always)]
+    pub fn with(self, d: [f64; 3]) -> Self {
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let d2 = if d2.is_nan() { f64::INFINITY } else { d2 };
+        let [a, b] = self.0;
+        if d2 > a {
+            Top2([d2, a])
+        } else if d2 > b {
+            Top2([a, d2])
+        } else {
+            self
+        }
+    }
+
+    /// The two largest of both.
+    pub fn merge(self, o: Self) -> Self {
+        let mut v = [self.0[0], self.0[1], o.0[0], o.0[1]];
+        v.sort_by(|x, y| y.total_cmp(x));
+        Top2([v[0], v[1]])
+    }
+
+    /// Whether the two largest displacements add up to more than `skin`.
+    pub fn exceeds(&self, skin: f64) -> bool {
+        self.0[0].sqrt() + self.0[1].sqrt() > skin
+    }
 }
 
 impl NeighbourList {
@@ -136,21 +170,19 @@ impl NeighbourList {
         self.slabs.iter().map(|s| s.neighbours.len()).sum()
     }
 
-    /// Whether some particle has moved more than half the skin since the last build, or the
-    /// particle count changed.
+    /// Whether the list may have missed a pair: the particle count changed, or the two largest
+    /// displacements since the last build add up to more than the skin.
     pub fn needs_rebuild(&self, pos: &[[f64; 3]]) -> bool {
         if pos.len() != self.pos_at_build.len() {
             return true;
         }
-        let limit = 0.25 * self.skin * self.skin;
-        pos.par_iter().zip(self.pos_at_build.par_iter()).with_min_len(4096).any(|(p, q)| {
-            let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-            // Written so that NaN also asks for a rebuild.
-            {
-                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                d2.is_nan() || d2 > limit
-            }
-        })
+        let top = pos
+            .par_iter()
+            .zip(self.pos_at_build.par_iter())
+            .with_min_len(4096)
+            .fold(Top2::default, |t, (p, q)| t.with([p[0] - q[0], p[1] - q[1], p[2] - q[2]]))
+            .reduce(Top2::default, Top2::merge);
+        top.exceeds(self.skin)
     }
 
     /// Bins the (wrapped) positions into cells and returns the storage indices in cell order,

@@ -11,7 +11,7 @@
 
 use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
-use crate::neighbour::NeighbourList;
+use crate::neighbour::{NeighbourList, Top2};
 use crate::particles::NO_BODY;
 use crate::system::System;
 use crate::tensor::Sym3;
@@ -84,6 +84,12 @@ pub struct Simulation {
 impl Simulation {
     /// Prepares `system` for integration and evaluates the forces of step 0.
     pub fn new(system: System, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
+        Self::new_at(system, dpd, settings, 0)
+    }
+
+    /// As [`Self::new`], continuing from step `step` (the pair noise is keyed on the step, so a
+    /// run split into phases must carry its step count across them).
+    pub fn new_at(system: System, dpd: DpdForce, settings: Settings, step: u64) -> Result<Self, EngineError> {
         settings.validate()?;
         if dpd.n_types() != system.types.len() {
             return Err(EngineError::invalid(
@@ -118,7 +124,7 @@ impl Simulation {
             dpd,
             settings,
             nl,
-            step: 0,
+            step,
             pool: Arc::new(pool),
             built_bond_generation: u64::MAX,
             predicted: Vec::new(),
@@ -135,6 +141,12 @@ impl Simulation {
             sim.compute_forces(true);
         });
         Ok(sim)
+    }
+
+    /// Gives back the system, the pair force and the step count, e.g. to continue with other
+    /// settings through [`Self::new_at`].
+    pub fn into_parts(self) -> (System, DpdForce, u64) {
+        (self.system, self.dpd, self.step)
     }
 
     /// Current step number.
@@ -192,10 +204,10 @@ impl Simulation {
         // moves more than the skin in one step, or to a non-finite place, stops the run.
         let p = &mut sys.particles;
         let at_build = self.nl.positions_at_build();
-        let half_skin2 = 0.25 * skin2;
         let same_count = at_build.len() == p.len();
-        // (first particle that moved too far in one step, whether some moved > skin/2 since build)
-        let (bad, moved) = p
+        // The first particle (by storage index) that moved too far in one step, and the two
+        // largest displacements since the last neighbour-list build.
+        let (bad, top) = p
             .pos
             .par_iter_mut()
             .zip(p.vel.par_iter_mut())
@@ -204,10 +216,10 @@ impl Simulation {
             .enumerate()
             .with_min_len(2048)
             .fold(
-                || (None::<usize>, false),
-                |(bad, moved), (i, (((r, v), f), (&kind, &body)))| {
+                || (None::<usize>, Top2::default()),
+                |(bad, top), (i, (((r, v), f), (&kind, &body)))| {
                     if body != NO_BODY {
-                        return (bad, moved);
+                        return (bad, top);
                     }
                     let im = inv_mass[kind as usize];
                     let mut d2 = 0.0;
@@ -218,27 +230,23 @@ impl Simulation {
                         d2 += d * d;
                     }
                     let bad = if d2 < skin2 { bad } else { bad.or(Some(i)) };
-                    let moved = moved || !same_count || {
+                    let top = if same_count {
                         let q = at_build[i];
-                        let e = [r[0] - q[0], r[1] - q[1], r[2] - q[2]];
-                        {
-                            let e2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
-                            e2.is_nan() || e2 > half_skin2
-                        }
+                        top.with([r[0] - q[0], r[1] - q[1], r[2] - q[2]])
+                    } else {
+                        top
                     };
-                    (bad, moved)
+                    (bad, top)
                 },
             )
             .reduce(
-                || (None, false),
+                || (None, Top2::default()),
                 |a, b| {
-                    (
-                        match (a.0, b.0) {
-                            (Some(x), Some(y)) => Some(x.min(y)),
-                            (x, y) => x.or(y),
-                        },
-                        a.1 || b.1,
-                    )
+                    let bad = match (a.0, b.0) {
+                        (Some(x), Some(y)) => Some(x.min(y)),
+                        (x, y) => x.or(y),
+                    };
+                    (bad, a.1.merge(b.1))
                 },
             );
         if let Some(i) = bad {
@@ -277,8 +285,16 @@ impl Simulation {
         // 3. Neighbours.
         let exclusions_changed =
             !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
-        let bodies_moved = !self.system.bodies.is_empty() && self.nl.needs_rebuild(&self.system.particles.pos);
-        if exclusions_changed || moved || bodies_moved {
+        let mut top = if same_count { top } else { Top2([f64::INFINITY; 2]) };
+        let at_build = self.nl.positions_at_build();
+        for b in self.system.bodies.iter().filter(|_| same_count) {
+            for &t in &b.members {
+                let i = self.system.particles.index_of(t);
+                let (r, q) = (self.system.particles.pos[i], at_build[i]);
+                top = top.with([r[0] - q[0], r[1] - q[1], r[2] - q[2]]);
+            }
+        }
+        if exclusions_changed || top.exceeds(self.settings.skin) {
             self.rebuild();
         }
         // 4. Forces at the new step.
