@@ -141,6 +141,13 @@ impl DpdForce {
     /// Adds the DPD forces of every listed pair to `force`; with `measure` it also returns the
     /// energy and the virial (otherwise a zero tally, and a faster loop).
     pub fn compute(&self, nl: &NeighbourList, inp: &PairInputs, force: &mut [[f64; 3]], measure: bool) -> PairTally {
+        // The kernel reads without bounds checks; these are the facts it relies on. Neighbour
+        // indices were below the particle count when the list was built, and the count is the same.
+        let n = inp.pos.len();
+        assert!(inp.vel.len() == n && inp.kind.len() == n && inp.tag.len() == n && force.len() == n);
+        assert_eq!(nl.positions_at_build().len(), n, "the neighbour list is out of date");
+        assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
+        assert!(self.a.len() == self.n_types * self.n_types);
         let shared = SharedForces(force.as_mut_ptr());
         let avx2 = has_avx2();
         let tallies = nl.phased(|slab| match (measure, avx2) {
@@ -195,84 +202,97 @@ impl DpdForce {
         let f = shared.0;
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
         let mut sc = Scratch::new(max_nbrs + LANES);
+        let (pos, vel, kind, tag) = (inp.pos, inp.vel, inp.kind, inp.tag);
         for (k, &i) in order.iter().enumerate() {
             let i = i as usize;
-            let pi = inp.pos[i];
+            let pi = pos[i];
             let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
             // Pass 1: compaction of the pairs within the cutoff.
             let mut m = 0;
             for &j in nbrs {
-                let pj = inp.pos[j as usize];
-                let d = inp.bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                sc.j[m] = j;
-                sc.dx[m] = d[0];
-                sc.dy[m] = d[1];
-                sc.dz[m] = d[2];
-                sc.r2[m] = r2;
-                m += (r2 < rc2 && r2 > 0.0) as usize;
+                // SAFETY: neighbour indices are below the particle count (checked in `compute`),
+                // and m ≤ (neighbours seen so far) < nbrs.len() ≤ the scratch length.
+                unsafe {
+                    let pj = *pos.get_unchecked(j as usize);
+                    let d = inp.bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    *sc.j.get_unchecked_mut(m) = j;
+                    *sc.dx.get_unchecked_mut(m) = d[0];
+                    *sc.dy.get_unchecked_mut(m) = d[1];
+                    *sc.dz.get_unchecked_mut(m) = d[2];
+                    *sc.r2.get_unchecked_mut(m) = r2;
+                    m += (r2 < rc2 && r2 > 0.0) as usize;
+                }
             }
             if m == 0 {
                 continue;
             }
-            let vi = inp.vel[i];
-            let ti = inp.kind[i] as usize * nt;
-            let tag_i = inp.tag[i];
+            let vi = vel[i];
+            let ti = kind[i] as usize * nt;
+            let tag_i = tag[i];
+            let (js, dx, dy, dz) = (&sc.j[..m], &sc.dx[..m], &sc.dy[..m], &sc.dz[..m]);
+            let (ev, aa, gg, ss) = (&mut sc.ev[..m], &mut sc.a[..m], &mut sc.g[..m], &mut sc.s[..m]);
+            let (lo, hi) = (&mut sc.lo[..m], &mut sc.hi[..m]);
             for n in 0..m {
-                let j = sc.j[n] as usize;
-                let vj = inp.vel[j];
-                sc.ev[n] = sc.dx[n] * (vi[0] - vj[0]) + sc.dy[n] * (vi[1] - vj[1]) + sc.dz[n] * (vi[2] - vj[2]);
-                let t = ti + inp.kind[j] as usize;
-                sc.a[n] = self.a[t];
-                sc.g[n] = self.gamma[t];
-                sc.s[n] = self.sigma[t];
-                let tag_j = inp.tag[j];
-                sc.lo[n] = tag_i.min(tag_j);
-                sc.hi[n] = tag_i.max(tag_j);
+                // SAFETY: neighbour indices and types were checked in `compute`; t < n_types².
+                unsafe {
+                    let j = *js.get_unchecked(n) as usize;
+                    let vj = *vel.get_unchecked(j);
+                    *ev.get_unchecked_mut(n) = dx.get_unchecked(n) * (vi[0] - vj[0])
+                        + dy.get_unchecked(n) * (vi[1] - vj[1])
+                        + dz.get_unchecked(n) * (vi[2] - vj[2]);
+                    let t = ti + *kind.get_unchecked(j) as usize;
+                    *aa.get_unchecked_mut(n) = *self.a.get_unchecked(t);
+                    *gg.get_unchecked_mut(n) = *self.gamma.get_unchecked(t);
+                    *ss.get_unchecked_mut(n) = *self.sigma.get_unchecked(t);
+                    let tag_j = *tag.get_unchecked(j);
+                    *lo.get_unchecked_mut(n) = tag_i.min(tag_j);
+                    *hi.get_unchecked_mut(n) = tag_i.max(tag_j);
+                }
             }
-            // Pass 2: noise.
+            // Pass 2: noise, LANES pairs at a time (the scratch has LANES spare entries).
             for c in (0..m).step_by(LANES) {
                 let lo: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
                 let hi: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
-                let mut out = [0.0; LANES];
-                pair_noise_lanes(inp.seed, inp.step, lo, hi, &mut out);
-                sc.theta[c..c + LANES].copy_from_slice(&out);
+                let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
+                pair_noise_lanes(inp.seed, inp.step, lo, hi, out);
             }
-            // Pass 3: force magnitudes over r (fc, fd, fr)/r, then accumulation.
+            // Pass 3: force magnitudes over r, (fc, fd, fr)/r.
+            let (r2s, ev, aa, gg, ss, th) = (&sc.r2[..m], &sc.ev[..m], &sc.a[..m], &sc.g[..m], &sc.s[..m], &sc.theta[..m]);
+            let (fcs, fds, frs) = (&mut sc.fc[..m], &mut sc.fd[..m], &mut sc.fr[..m]);
             for n in 0..m {
-                let r = sc.r2[n].sqrt();
+                let r = r2s[n].sqrt();
                 let inv_r = 1.0 / r;
                 let w = 1.0 - r * inv_rc;
-                let fc = sc.a[n] * w;
-                let fd = -sc.g[n] * w * w * sc.ev[n] * inv_r;
-                let fr = sc.s[n] * w * sc.theta[n] * inv_sqrt_dt;
-                sc.fc[n] = fc * inv_r;
-                sc.fd[n] = fd * inv_r;
-                sc.fr[n] = fr * inv_r;
+                fcs[n] = aa[n] * w * inv_r;
+                fds[n] = -gg[n] * w * w * ev[n] * inv_r * inv_r;
+                frs[n] = ss[n] * w * th[n] * inv_sqrt_dt * inv_r;
                 if MEASURE {
-                    tally.energy += 0.5 * sc.a[n] * rc * w * w;
+                    tally.energy += 0.5 * aa[n] * rc * w * w;
                 }
             }
+            // Pass 4: accumulation on i and scatter to the partners.
             let mut fi = [0.0f64; 3];
             for n in 0..m {
-                let s = sc.fc[n] + sc.fd[n] + sc.fr[n];
-                let fv = [s * sc.dx[n], s * sc.dy[n], s * sc.dz[n]];
+                let s = fcs[n] + fds[n] + frs[n];
+                let fv = [s * dx[n], s * dy[n], s * dz[n]];
                 fi[0] += fv[0];
                 fi[1] += fv[1];
                 fi[2] += fv[2];
-                // SAFETY: j lies in this slab or the next one (see `neighbour`), which no
-                // concurrently running task of the same phase touches.
+                // SAFETY: j is below the particle count (checked in `compute`) and lies in this
+                // slab or the next one (see `neighbour`), which no concurrently running task of
+                // the same phase touches.
                 unsafe {
-                    let fj = &mut *f.add(sc.j[n] as usize);
+                    let fj = &mut *f.add(js[n] as usize);
                     fj[0] -= fv[0];
                     fj[1] -= fv[1];
                     fj[2] -= fv[2];
                 }
                 if MEASURE {
-                    let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
-                    tally.conservative.add_outer(d, sc.fc[n]);
-                    tally.dissipative.add_outer(d, sc.fd[n]);
-                    tally.random.add_outer(d, sc.fr[n]);
+                    let d = [dx[n], dy[n], dz[n]];
+                    tally.conservative.add_outer(d, fcs[n]);
+                    tally.dissipative.add_outer(d, fds[n]);
+                    tally.random.add_outer(d, frs[n]);
                 }
             }
             // SAFETY: i belongs to this slab.

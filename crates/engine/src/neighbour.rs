@@ -36,30 +36,37 @@ pub struct NeighbourList {
     cell_start: Vec<u32>,
     cell_order: Vec<u32>,
     cell_of: Vec<u32>,
-    binned: Vec<[f64; 3]>,
+    binned: [Vec<f64>; 3],
     slabs: Vec<Slab>,
     pos_at_build: Vec<[f64; 3]>,
     rebuilds: u64,
 }
 
-/// Appends to `out` the cell-order positions `k0 + n` of the candidates `cand[n]` whose
-/// separation `sep(cand[n])` is shorter than √`range2`. Written without a data-dependent branch:
-/// every candidate is stored and the length only advances for accepted ones.
+/// Appends to `out` the cell-order positions `k0 + n` of the candidates at
+/// `(xs[n], ys[n], zs[n])` that lie closer than √`range2` to `q`, without a data-dependent
+/// branch: every candidate is written and the length only advances for accepted ones.
 #[inline(always)]
-fn push_within(out: &mut Vec<u32>, cand: &[[f64; 3]], k0: usize, range2: f64, sep: impl Fn([f64; 3]) -> [f64; 3]) {
-    out.reserve(cand.len());
-    let mut len = out.len();
-    let spare = out.spare_capacity_mut();
-    let base = len;
-    for (n, &pj) in cand.iter().enumerate() {
-        let d = sep(pj);
-        spare[len - base].write((k0 + n) as u32);
-        len += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2) as usize;
+fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f64], k0: usize, range2: f64) {
+    let n = xs.len();
+    let (ys, zs) = (&ys[..n], &zs[..n]);
+    out.reserve(n);
+    let base = out.len();
+    let spare = &mut out.spare_capacity_mut()[..n];
+    let mut m = 0;
+    for c in 0..n {
+        let d = [q[0] - xs[c], q[1] - ys[c], q[2] - zs[c]];
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        // SAFETY: m ≤ c < n = spare.len().
+        unsafe { spare.get_unchecked_mut(m) }.write((k0 + c) as u32);
+        m += (d2 < range2) as usize;
     }
-    // SAFETY: the first `len` elements are initialised: the old ones, and every accepted
-    // candidate was written at its slot before `len` advanced past it.
-    unsafe { out.set_len(len) };
+    // SAFETY: the first `base + m` elements are initialised: the old ones, and every accepted
+    // candidate was written at its slot before `m` advanced past it.
+    unsafe { out.set_len(base + m) };
 }
+
+/// Cells per pair range along x.
+const X_SUBDIVISION: usize = 4;
 
 /// The two largest squared displacements seen so far (NaN counts as infinitely large).
 #[derive(Clone, Copy, Debug, Default)]
@@ -100,10 +107,15 @@ impl NeighbourList {
         let range = cutoff + skin;
         let l = bx.lengths();
         let mut grid = [0usize; 3];
-        for k in 0..3 {
+        for k in 1..3 {
             let n = (l[k] / range).floor() as usize;
             grid[k] = if n >= 3 { n } else { 1 };
         }
+        // x (the fastest-varying cell index) is cut four times finer: a row of cells is
+        // contiguous in memory, and narrow cells let each particle scan only the x window that
+        // its distance to the neighbouring row and layer leaves open.
+        let n = (l[0] / (range / X_SUBDIVISION as f64)).floor() as usize;
+        grid[0] = if n > 2 * X_SUBDIVISION { n } else { 1 };
         // z layers: a multiple of 4 so that slabs split evenly into two parities and again
         // between two threads; with fewer than 4 layers there is a single slab.
         if grid[2] >= 4 {
@@ -117,7 +129,7 @@ impl NeighbourList {
             cell_start: Vec::new(),
             cell_order: Vec::new(),
             cell_of: Vec::new(),
-            binned: Vec::new(),
+            binned: [Vec::new(), Vec::new(), Vec::new()],
             slabs: vec![Slab::default(); n_slabs],
             pos_at_build: Vec::new(),
             rebuilds: 0,
@@ -219,8 +231,10 @@ impl NeighbourList {
             self.cell_order[*slot as usize] = i as u32;
             *slot += 1;
         }
-        self.binned.clear();
-        self.binned.extend(self.cell_order.iter().map(|&i| pos[i as usize]));
+        for (k, b) in self.binned.iter_mut().enumerate() {
+            b.clear();
+            b.extend(self.cell_order.iter().map(|&i| pos[i as usize][k]));
+        }
     }
 
     /// Rebuilds cells and pair lists from wrapped positions. For pairs where both
@@ -238,18 +252,8 @@ impl NeighbourList {
         let [nx, ny, nz] = self.grid;
         let [lx, ly, lz] = bx.lengths();
         let layer_cells = nx * ny;
-        // For each x: the contiguous runs of cells x − 1 ..= x + 1 (periodic, without repeats),
-        // each with the shift that brings its particles next to cell x. With a single cell
-        // along some axis the shifts are not fixed and the minimum image is used instead.
-        let exact_shifts = nx >= 3 && ny >= 3 && nz >= 3;
-        let x_runs: Vec<Vec<(usize, usize, f64)>> = (0..nx)
-            .map(|x| match nx {
-                1 => vec![(0, 1, 0.0)],
-                _ if x == 0 => vec![(0, 2, 0.0), (nx - 1, nx, -lx)],
-                _ if x == nx - 1 => vec![(nx - 2, nx, 0.0), (0, 1, lx)],
-                _ => vec![(x - 1, x + 2, 0.0)],
-            })
-            .collect();
+        let exact_shifts = nx > 2 * X_SUBDIVISION && ny >= 3 && nz >= 3;
+        let (wx, wy, wz) = (lx / nx as f64, ly / ny as f64, lz / nz as f64);
         let y_rows: Vec<Vec<(usize, f64)>> = (0..ny)
             .map(|y| match ny {
                 1 => vec![(0, 0.0)],
@@ -285,43 +289,83 @@ impl NeighbourList {
                         let cell = z * layer_cells + y * nx + x;
                         for ki in cell_start[cell] as usize..cell_start[cell + 1] as usize {
                             let i = cell_order[ki] as usize;
-                            let pi = binned[ki];
+                            let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
                             let check_i = check_exclusions && may_exclude[i];
                             for &(zz, sz, same) in &planes {
-                                for &(yy, sy) in &y_rows[y] {
+                                // Distance from i to the plane of cells zz (0 in its own).
+                                let gz = if same { 0.0 } else { ((z + 1) as f64 * wz - pi[2]).max(0.0) };
+                                for (row_k, &(yy, sy)) in y_rows[y].iter().enumerate() {
+                                    let gy = match (ny, row_k) {
+                                        (1, _) | (_, 1) => 0.0,
+                                        (_, 0) => (pi[1] - y as f64 * wy).max(0.0),
+                                        _ => ((y + 1) as f64 * wy - pi[1]).max(0.0),
+                                    };
+                                    let open2 = range2 - gy * gy - gz * gz;
+                                    if open2 <= 0.0 {
+                                        continue;
+                                    }
                                     let row = zz * layer_cells + yy * nx;
-                                    for &(x0, x1, sx) in &x_runs[x] {
-                                        let mut k0 = cell_start[row + x0] as usize;
-                                        let k1 = cell_start[row + x1] as usize;
+                                    let start = slab.neighbours.len();
+                                    if exact_shifts {
+                                        // The x window [x_i − rx, x_i + rx] as cells, possibly
+                                        // wrapping around the box (at most X_SUBDIVISION away).
+                                        let rx = open2.sqrt();
+                                        // floor() of numbers above −nx, without a libm call.
+                                        let off = nx as f64;
+                                        let lo = ((pi[0] - rx) / wx + off) as isize - nx as isize;
+                                        let hi = ((pi[0] + rx) / wx + off) as isize - nx as isize;
+                                        let lo = lo.max(x as isize - X_SUBDIVISION as isize);
+                                        let hi = hi.min((x + X_SUBDIVISION) as isize);
+                                        let n = nx as isize;
+                                        let segments = [
+                                            (lo.max(0), hi.min(n - 1), 0.0),
+                                            (lo + n, n - 1, -lx),
+                                            (0, hi - n, lx),
+                                        ];
+                                        let used = [true, lo < 0, hi >= n];
+                                        for (&(c0, c1, sx), _) in segments.iter().zip(used).filter(|(_, u)| *u) {
+                                            if c1 < c0 {
+                                                continue;
+                                            }
+                                            let mut k0 = cell_start[row + c0 as usize] as usize;
+                                            let k1 = cell_start[row + c1 as usize + 1] as usize;
+                                            if same {
+                                                k0 = k0.max(ki + 1);
+                                            }
+                                            if k0 < k1 {
+                                                let q = [pi[0] - sx, pi[1] - sy, pi[2] - sz];
+                                                let (xs, ys, zs) = (&binned[0][k0..k1], &binned[1][k0..k1], &binned[2][k0..k1]);
+                                                push_within(&mut slab.neighbours, q, xs, ys, zs, k0, range2);
+                                            }
+                                        }
+                                    } else {
+                                        let mut k0 = cell_start[row] as usize;
+                                        let k1 = cell_start[row + nx] as usize;
                                         if same {
                                             k0 = k0.max(ki + 1);
                                         }
-                                        if k0 >= k1 {
-                                            continue;
-                                        }
-                                        let start = slab.neighbours.len();
-                                        if exact_shifts {
-                                            let q = [pi[0] - sx, pi[1] - sy, pi[2] - sz];
-                                            push_within(&mut slab.neighbours, &binned[k0..k1], k0, range2, |pj| {
-                                                [q[0] - pj[0], q[1] - pj[1], q[2] - pj[2]]
-                                            });
-                                        } else {
-                                            push_within(&mut slab.neighbours, &binned[k0..k1], k0, range2, |pj| {
-                                                bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]])
-                                            });
-                                        }
-                                        // Translate cell-order positions to storage indices,
-                                        // dropping excluded pairs.
-                                        let mut keep = start;
-                                        for n in start..slab.neighbours.len() {
-                                            let j = cell_order[slab.neighbours[n] as usize];
-                                            if !(check_i && may_exclude[j as usize] && excluded(i, j as usize)) {
-                                                slab.neighbours[keep] = j;
-                                                keep += 1;
+                                        for kj in k0..k1 {
+                                            let d = bx.minimum_image([
+                                                pi[0] - binned[0][kj],
+                                                pi[1] - binned[1][kj],
+                                                pi[2] - binned[2][kj],
+                                            ]);
+                                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 {
+                                                slab.neighbours.push(kj as u32);
                                             }
                                         }
-                                        slab.neighbours.truncate(keep);
                                     }
+                                    // Translate cell-order positions to storage indices,
+                                    // dropping excluded pairs.
+                                    let mut keep = start;
+                                    for n in start..slab.neighbours.len() {
+                                        let j = cell_order[slab.neighbours[n] as usize];
+                                        if !(check_i && may_exclude[j as usize] && excluded(i, j as usize)) {
+                                            slab.neighbours[keep] = j;
+                                            keep += 1;
+                                        }
+                                    }
+                                    slab.neighbours.truncate(keep);
                                 }
                             }
                             slab.offsets.push(slab.neighbours.len() as u32);
@@ -363,6 +407,7 @@ impl NeighbourList {
         let slabs: usize = self.slabs.iter().map(|s| 4 * (s.offsets.capacity() + s.neighbours.capacity())).sum();
         slabs
             + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity())
-            + 24 * (self.pos_at_build.capacity() + self.binned.capacity())
+            + 24 * self.pos_at_build.capacity()
+            + 8 * self.binned.iter().map(Vec::capacity).sum::<usize>()
     }
 }

@@ -53,12 +53,13 @@ impl PeriodicBox {
     /// neighbour-list rebuild and move less than half a skin in between.
     #[inline(always)]
     pub fn minimum_image(&self, mut d: [f64; 3]) -> [f64; 3] {
-        // Branch-free: subtract L where d > L/2, add L where d < −L/2.
+        // d − L·round(d/L), with round-to-nearest done by adding and subtracting 1.5·2^52
+        // (exact for |d/L| < 2^51; no branch, and it vectorises). The product L·n is exact for
+        // the integers n that occur, so the result equals the subtraction of whole box lengths.
+        const ROUND: f64 = 6_755_399_441_055_744.0;
         for k in 0..3 {
-            let l = self.lengths[k];
-            let up = (d[k] > 0.5 * l) as u8 as f64;
-            let down = (d[k] < -0.5 * l) as u8 as f64;
-            d[k] -= (up - down) * l;
+            let n = (d[k] * self.inverse[k] + ROUND) - ROUND;
+            d[k] -= n * self.lengths[k];
         }
         d
     }
