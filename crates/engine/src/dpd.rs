@@ -258,7 +258,8 @@ impl DpdForce {
                 pair_noise_lanes(inp.seed, inp.step, lo, hi, out);
             }
             // Pass 3: force magnitudes over r, (fc, fd, fr)/r.
-            let (r2s, ev, aa, gg, ss, th) = (&sc.r2[..m], &sc.ev[..m], &sc.a[..m], &sc.g[..m], &sc.s[..m], &sc.theta[..m]);
+            let (r2s, ev, aa, gg, ss, th) =
+                (&sc.r2[..m], &sc.ev[..m], &sc.a[..m], &sc.g[..m], &sc.s[..m], &sc.theta[..m]);
             let (fcs, fds, frs) = (&mut sc.fc[..m], &mut sc.fd[..m], &mut sc.fr[..m]);
             for n in 0..m {
                 let r = r2s[n].sqrt();
@@ -357,4 +358,86 @@ fn has_avx2() -> bool {
 #[cfg(not(target_arch = "x86_64"))]
 fn has_avx2() -> bool {
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::noise::pair_noise;
+
+    /// The slab kernel (all its passes and SIMD paths) against a plain O(N²) loop over all
+    /// pairs: forces, energy and the three virials agree to round-off.
+    #[test]
+    fn kernel_matches_all_pairs_reference() {
+        let bx = PeriodicBox::new([6.3, 7.1, 8.4], 2.0).unwrap();
+        let n = 1200;
+        let mut state = 88172645463325252u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let l = bx.lengths();
+        let pos: Vec<[f64; 3]> = (0..n).map(|_| [next() * l[0], next() * l[1], next() * l[2]]).collect();
+        let vel: Vec<[f64; 3]> = (0..n).map(|_| [next() - 0.5, next() - 0.5, next() - 0.5]).collect();
+        let kind: Vec<u16> = (0..n).map(|i| (i % 3 == 0) as u16).collect();
+        let tag: Vec<u32> = (0..n as u32).map(|t| (t * 7 + 3) % n as u32).collect();
+        let mut dpd = DpdForce::new(2, 1.0, 1.0).unwrap();
+        dpd.set_pair(0, 0, 25.0, 4.5).unwrap();
+        dpd.set_pair(0, 1, 27.0, 3.0).unwrap();
+        dpd.set_pair(1, 1, 30.0, 6.0).unwrap();
+        let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
+        nl.build(&bx, &pos, &[], |_, _| false);
+        let inp = PairInputs { bx: &bx, pos: &pos, vel: &vel, kind: &kind, tag: &tag, step: 12345, seed: 99, dt: 0.01 };
+        let mut force = vec![[0.0; 3]; n];
+        let tally = dpd.compute(&nl, &inp, &mut force, true);
+
+        let mut f_ref = vec![[0.0f64; 3]; n];
+        let mut t_ref = PairTally::default();
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = bx.minimum_image([pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]]);
+                let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if r >= 1.0 {
+                    continue;
+                }
+                let e = d.map(|x| x / r);
+                let w = 1.0 - r;
+                let ev: f64 = (0..3).map(|c| e[c] * (vel[i][c] - vel[j][c])).sum();
+                let (ti, tj) = (kind[i] as usize, kind[j] as usize);
+                let fc = dpd.a(ti, tj) * w;
+                let fd = -dpd.gamma(ti, tj) * w * w * ev;
+                let fr = (2.0 * dpd.gamma(ti, tj)).sqrt() * w * pair_noise(99, 12345, tag[i], tag[j]) / 0.01f64.sqrt();
+                for c in 0..3 {
+                    f_ref[i][c] += (fc + fd + fr) * e[c];
+                    f_ref[j][c] -= (fc + fd + fr) * e[c];
+                }
+                t_ref.energy += 0.5 * dpd.a(ti, tj) * w * w;
+                t_ref.conservative.add_outer(d, fc / r);
+                t_ref.dissipative.add_outer(d, fd / r);
+                t_ref.random.add_outer(d, fr / r);
+            }
+        }
+        for i in 0..n {
+            for c in 0..3 {
+                assert!(
+                    (force[i][c] - f_ref[i][c]).abs() < 1e-9 * (1.0 + f_ref[i][c].abs()),
+                    "particle {i}: {:?} vs {:?}",
+                    force[i],
+                    f_ref[i]
+                );
+            }
+        }
+        assert!((tally.energy - t_ref.energy).abs() < 1e-9 * t_ref.energy);
+        for (a, b) in [
+            (tally.conservative, t_ref.conservative),
+            (tally.dissipative, t_ref.dissipative),
+            (tally.random, t_ref.random),
+        ] {
+            for k in 0..6 {
+                assert!((a.0[k] - b.0[k]).abs() < 1e-8 * (1.0 + b.0[k].abs()), "virial {a:?} vs {b:?}");
+            }
+        }
+    }
 }

@@ -317,11 +317,8 @@ impl NeighbourList {
                                         let lo = lo.max(x as isize - X_SUBDIVISION as isize);
                                         let hi = hi.min((x + X_SUBDIVISION) as isize);
                                         let n = nx as isize;
-                                        let segments = [
-                                            (lo.max(0), hi.min(n - 1), 0.0),
-                                            (lo + n, n - 1, -lx),
-                                            (0, hi - n, lx),
-                                        ];
+                                        let segments =
+                                            [(lo.max(0), hi.min(n - 1), 0.0), (lo + n, n - 1, -lx), (0, hi - n, lx)];
                                         let used = [true, lo < 0, hi >= n];
                                         for (&(c0, c1, sx), _) in segments.iter().zip(used).filter(|(_, u)| *u) {
                                             if c1 < c0 {
@@ -334,7 +331,8 @@ impl NeighbourList {
                                             }
                                             if k0 < k1 {
                                                 let q = [pi[0] - sx, pi[1] - sy, pi[2] - sz];
-                                                let (xs, ys, zs) = (&binned[0][k0..k1], &binned[1][k0..k1], &binned[2][k0..k1]);
+                                                let (xs, ys, zs) =
+                                                    (&binned[0][k0..k1], &binned[1][k0..k1], &binned[2][k0..k1]);
                                                 push_within(&mut slab.neighbours, q, xs, ys, zs, k0, range2);
                                             }
                                         }
@@ -409,5 +407,55 @@ impl NeighbourList {
             + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity())
             + 24 * self.pos_at_build.capacity()
             + 8 * self.binned.iter().map(Vec::capacity).sum::<usize>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::collections::HashSet;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        /// The list holds exactly the pairs within cutoff + skin (each once) that brute force
+        /// finds, in boxes from a single cell up to many, so every stencil path is exercised.
+        #[test]
+        fn list_matches_brute_force(
+            l in prop::array::uniform3(2.7f64..14.0),
+            density in 0.5f64..3.5,
+            seed in any::<u64>(),
+        ) {
+            let bx = PeriodicBox::new(l, 2.0).unwrap();
+            let n = ((density * bx.volume()) as usize).min(3000);
+            let mut state = seed | 1;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let pos: Vec<[f64; 3]> = (0..n).map(|_| [next() * l[0], next() * l[1], next() * l[2]]).collect();
+            let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
+            nl.build(&bx, &pos, &[], |_, _| false);
+            let mut listed = HashSet::new();
+            for (i, j) in nl.pairs() {
+                prop_assert!(i != j);
+                prop_assert!(listed.insert((i.min(j), i.max(j))), "pair ({}, {}) listed twice", i, j);
+            }
+            let mut expected = HashSet::new();
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = bx.minimum_image([pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]]);
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < 1.3 * 1.3 {
+                        expected.insert((i, j));
+                    }
+                }
+            }
+            let missing: Vec<_> = expected.difference(&listed).take(5).collect();
+            let extra: Vec<_> = listed.difference(&expected).take(5).collect();
+            prop_assert!(missing.is_empty() && extra.is_empty(), "grid {:?}: missing {:?}, extra {:?}", nl.grid(), missing, extra);
+        }
     }
 }
