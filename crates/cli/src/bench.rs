@@ -46,6 +46,9 @@ pub struct BenchArgs {
     /// Verlet skin (rc).
     #[arg(long, default_value_t = 0.3)]
     skin: f64,
+    /// Re-sort particle storage by cell every this many neighbour-list rebuilds.
+    #[arg(long, default_value_t = Settings::default().sort_every)]
+    sort_every: u64,
     /// Sample temperature and pressure every this many timed steps.
     #[arg(long, default_value_t = 10)]
     sample_every: u64,
@@ -71,7 +74,9 @@ struct BenchResult {
 }
 
 /// Builds the workload's simulation.
-pub fn build(workload: Workload, box_l: f64, seed: u64, threads: usize, skin: f64) -> Result<Simulation> {
+pub fn build(args: &BenchArgs) -> Result<Simulation> {
+    let (workload, box_l, seed, threads, skin, sort_every) =
+        (args.workload, args.box_l, args.seed, args.threads, args.skin, args.sort_every);
     let spec = match workload {
         Workload::Solvent => FluidSpec::solvent(box_l, seed),
         Workload::Polymer => FluidSpec::polymer(box_l, seed),
@@ -79,7 +84,7 @@ pub fn build(workload: Workload, box_l: f64, seed: u64, threads: usize, skin: f6
     let (sys, dpd) = spec.build()?;
     // in.polymer: special_bonds lj/coul 0 1 1 (bonded pairs feel no pair force).
     let bonded_pairs_interact = matches!(workload, Workload::Solvent);
-    let settings = Settings { dt: 0.01, seed, threads, skin, bonded_pairs_interact, ..Settings::default() };
+    let settings = Settings { dt: 0.01, seed, threads, skin, bonded_pairs_interact, sort_every, ..Settings::default() };
     Ok(Simulation::new(sys, dpd, settings)?)
 }
 
@@ -92,8 +97,7 @@ fn peak_rss_bytes() -> Option<f64> {
 
 /// Runs the benchmark and prints one JSON object.
 pub fn run(args: &BenchArgs) -> Result<()> {
-    let mut sim =
-        build(args.workload, args.box_l, args.seed, args.threads, args.skin).context("building the workload")?;
+    let mut sim = build(args).context("building the workload")?;
     sim.run(args.warmup)?;
     let rebuilds0 = sim.neighbour_list().rebuilds();
     let every = args.sample_every.max(1);

@@ -65,6 +65,32 @@ fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f6
     unsafe { out.set_len(base + m) };
 }
 
+/// One row of cells (fixed y and z) seen from one particle.
+struct RowScan<'a> {
+    cell_start: &'a [u32],
+    binned: &'a [Vec<f64>; 3],
+    row: usize,
+    first: usize,
+    range2: f64,
+}
+
+impl RowScan<'_> {
+    /// Appends the particles of cells `c0..=c1` of the row (from cell-order position
+    /// `first` on) that lie within the range of `q`.
+    #[inline(always)]
+    fn scan(&self, out: &mut Vec<u32>, c0: isize, c1: isize, q: [f64; 3]) {
+        if c1 < c0 {
+            return;
+        }
+        let k0 = (self.cell_start[self.row + c0 as usize] as usize).max(self.first);
+        let k1 = self.cell_start[self.row + c1 as usize + 1] as usize;
+        if k0 < k1 {
+            let b = self.binned;
+            push_within(out, q, &b[0][k0..k1], &b[1][k0..k1], &b[2][k0..k1], k0, self.range2);
+        }
+    }
+}
+
 /// Cells per pair range along x.
 const X_SUBDIVISION: usize = 4;
 
@@ -291,6 +317,7 @@ impl NeighbourList {
                             let i = cell_order[ki] as usize;
                             let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
                             let check_i = check_exclusions && may_exclude[i];
+                            let start = slab.neighbours.len();
                             for &(zz, sz, same) in &planes {
                                 // Distance from i to the plane of cells zz (0 in its own).
                                 let gz = if same { 0.0 } else { ((z + 1) as f64 * wz - pi[2]).max(0.0) };
@@ -305,43 +332,29 @@ impl NeighbourList {
                                         continue;
                                     }
                                     let row = zz * layer_cells + yy * nx;
-                                    let start = slab.neighbours.len();
+                                    let first = if same { ki + 1 } else { 0 };
                                     if exact_shifts {
                                         // The x window [x_i − rx, x_i + rx] as cells, possibly
-                                        // wrapping around the box (at most X_SUBDIVISION away).
+                                        // wrapping around the box (at most X_SUBDIVISION away);
+                                        // floor() of numbers above −nx without a libm call.
                                         let rx = open2.sqrt();
-                                        // floor() of numbers above −nx, without a libm call.
-                                        let off = nx as f64;
-                                        let lo = ((pi[0] - rx) / wx + off) as isize - nx as isize;
-                                        let hi = ((pi[0] + rx) / wx + off) as isize - nx as isize;
+                                        let n = nx as isize;
+                                        let lo = ((pi[0] - rx) / wx + nx as f64) as isize - n;
+                                        let hi = ((pi[0] + rx) / wx + nx as f64) as isize - n;
                                         let lo = lo.max(x as isize - X_SUBDIVISION as isize);
                                         let hi = hi.min((x + X_SUBDIVISION) as isize);
-                                        let n = nx as isize;
-                                        let segments =
-                                            [(lo.max(0), hi.min(n - 1), 0.0), (lo + n, n - 1, -lx), (0, hi - n, lx)];
-                                        let used = [true, lo < 0, hi >= n];
-                                        for (&(c0, c1, sx), _) in segments.iter().zip(used).filter(|(_, u)| *u) {
-                                            if c1 < c0 {
-                                                continue;
-                                            }
-                                            let mut k0 = cell_start[row + c0 as usize] as usize;
-                                            let k1 = cell_start[row + c1 as usize + 1] as usize;
-                                            if same {
-                                                k0 = k0.max(ki + 1);
-                                            }
-                                            if k0 < k1 {
-                                                let q = [pi[0] - sx, pi[1] - sy, pi[2] - sz];
-                                                let (xs, ys, zs) =
-                                                    (&binned[0][k0..k1], &binned[1][k0..k1], &binned[2][k0..k1]);
-                                                push_within(&mut slab.neighbours, q, xs, ys, zs, k0, range2);
-                                            }
+                                        let q = [pi[0], pi[1] - sy, pi[2] - sz];
+                                        let rows = RowScan { cell_start, binned, row, first, range2 };
+                                        rows.scan(&mut slab.neighbours, lo.max(0), hi.min(n - 1), q);
+                                        if lo < 0 {
+                                            rows.scan(&mut slab.neighbours, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
+                                        }
+                                        if hi >= n {
+                                            rows.scan(&mut slab.neighbours, 0, hi - n, [q[0] - lx, q[1], q[2]]);
                                         }
                                     } else {
-                                        let mut k0 = cell_start[row] as usize;
+                                        let k0 = (cell_start[row] as usize).max(first);
                                         let k1 = cell_start[row + nx] as usize;
-                                        if same {
-                                            k0 = k0.max(ki + 1);
-                                        }
                                         for kj in k0..k1 {
                                             let d = bx.minimum_image([
                                                 pi[0] - binned[0][kj],
@@ -353,17 +366,23 @@ impl NeighbourList {
                                             }
                                         }
                                     }
-                                    // Translate cell-order positions to storage indices,
-                                    // dropping excluded pairs.
-                                    let mut keep = start;
-                                    for n in start..slab.neighbours.len() {
-                                        let j = cell_order[slab.neighbours[n] as usize];
-                                        if !(check_i && may_exclude[j as usize] && excluded(i, j as usize)) {
-                                            slab.neighbours[keep] = j;
-                                            keep += 1;
-                                        }
+                                }
+                            }
+                            // Translate cell-order positions to storage indices, dropping
+                            // excluded pairs.
+                            if check_i {
+                                let mut keep = start;
+                                for n in start..slab.neighbours.len() {
+                                    let j = cell_order[slab.neighbours[n] as usize];
+                                    if !(may_exclude[j as usize] && excluded(i, j as usize)) {
+                                        slab.neighbours[keep] = j;
+                                        keep += 1;
                                     }
-                                    slab.neighbours.truncate(keep);
+                                }
+                                slab.neighbours.truncate(keep);
+                            } else {
+                                for v in &mut slab.neighbours[start..] {
+                                    *v = cell_order[*v as usize];
                                 }
                             }
                             slab.offsets.push(slab.neighbours.len() as u32);
