@@ -257,9 +257,10 @@ impl NeighbourList {
             self.cell_order[*slot as usize] = i as u32;
             *slot += 1;
         }
+        let order = &self.cell_order;
         for (k, b) in self.binned.iter_mut().enumerate() {
-            b.clear();
-            b.extend(self.cell_order.iter().map(|&i| pos[i as usize][k]));
+            b.resize(pos.len(), 0.0);
+            b.par_iter_mut().zip(order.par_iter()).with_min_len(4096).for_each(|(x, &i)| *x = pos[i as usize][k]);
         }
     }
 
@@ -390,9 +391,14 @@ impl NeighbourList {
                     }
                 }
             }
+            // Keep the slack of the growing list bounded (memory per bead).
+            let len = slab.neighbours.len();
+            if slab.neighbours.capacity() > len + len / 4 + 1024 {
+                slab.neighbours.shrink_to(len + len / 8 + 1024);
+            }
         });
-        self.pos_at_build.clear();
-        self.pos_at_build.extend_from_slice(pos);
+        self.pos_at_build.resize(pos.len(), [0.0; 3]);
+        self.pos_at_build.par_iter_mut().zip(pos.par_iter()).with_min_len(4096).for_each(|(a, p)| *a = *p);
         self.rebuilds += 1;
     }
 

@@ -59,24 +59,45 @@ impl Particles {
     }
 
     /// Reorders storage so that new index `k` holds the particle previously at `order[k]`.
-    /// `order` must be a permutation of `0..len`.
+    /// `order` must be a permutation of `0..len`. Works in place (cycle by cycle), so a re-sort
+    /// allocates nothing beyond one bit per particle.
     pub fn permute(&mut self, order: &[u32]) {
         debug_assert_eq!(order.len(), self.len());
-        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let permuted: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = permuted;
-        }
-        apply(&mut self.pos, order);
-        apply(&mut self.vel, order);
-        apply(&mut self.force, order);
-        apply(&mut self.image, order);
-        apply(&mut self.tag, order);
-        apply(&mut self.kind, order);
-        apply(&mut self.body, order);
+        let mut done = vec![0u64; order.len().div_ceil(64)];
+        permute_in_place(&mut self.pos, order, &mut done);
+        permute_in_place(&mut self.vel, order, &mut done);
+        permute_in_place(&mut self.force, order, &mut done);
+        permute_in_place(&mut self.image, order, &mut done);
+        permute_in_place(&mut self.tag, order, &mut done);
+        permute_in_place(&mut self.kind, order, &mut done);
+        permute_in_place(&mut self.body, order, &mut done);
         for (k, &t) in self.tag.iter().enumerate() {
             self.index_of_tag[t as usize] = k as u32;
         }
     }
+}
+
+/// `v[k] ← v[order[k]]` for all k, following the cycles of the permutation; `done` is a
+/// scratch bit set of `v.len()` bits (left cleared).
+fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], done: &mut [u64]) {
+    for start in 0..v.len() {
+        if done[start / 64] >> (start % 64) & 1 == 1 {
+            continue;
+        }
+        let first = v[start];
+        let mut k = start;
+        loop {
+            done[k / 64] |= 1 << (k % 64);
+            let src = order[k] as usize;
+            if src == start {
+                v[k] = first;
+                break;
+            }
+            v[k] = v[src];
+            k = src;
+        }
+    }
+    done.iter_mut().for_each(|w| *w = 0);
 }
 
 #[cfg(test)]
@@ -90,6 +111,7 @@ mod tests {
             p.push([k as f64, 0.0, 0.0], k as u16);
         }
         p.permute(&[3, 1, 4, 0, 2]);
+        assert_eq!(p.tag, vec![3, 1, 4, 0, 2]);
         for t in 0..5u32 {
             let i = p.index_of(t);
             assert_eq!(p.tag[i], t);
