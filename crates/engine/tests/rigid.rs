@@ -54,9 +54,12 @@ fn free_asymmetric_top_conserves_angular_momentum_and_energy() {
     );
 }
 
-/// A sphero-cylinder in a conservative DPD fluid (γ = 0). Returns the largest deviation of the
-/// total energy from its initial value, relative to the kinetic energy, over `steps`.
-fn nve_with_body(dt: f64, steps: u64) -> f64 {
+/// A sphero-cylinder in a conservative DPD fluid (γ = 0), run for `steps`. Returns, relative to
+/// the kinetic energy, (the RMS deviation of the total energy from its mean over blocks of 1 τ0,
+/// the change of a straight-line fit over the run). The first measures the bounded O(dt²) error
+/// of velocity Verlet; the second the slow drift, which for DPD's soft force (whose derivative
+/// jumps at rc) wanders like a random walk whose size depends on the trajectory.
+fn nve_with_body(dt: f64, steps: u64) -> (f64, f64) {
     let mut spec = FluidSpec::solvent(7.0, 3);
     spec.gamma = 0.0;
     let (mut sys, dpd) = spec.build().unwrap();
@@ -69,27 +72,43 @@ fn nve_with_body(dt: f64, steps: u64) -> f64 {
     };
     // Let the random initial overlaps relax before measuring conservation.
     sim.run((2.0 / dt) as u64).unwrap();
-    let e0 = energy(&sim);
     let ke = sim.thermo().kinetic_energy;
-    let mut worst = 0.0f64;
+    let (mut t, mut e) = (Vec::new(), Vec::new());
     for _ in 0..steps / 10 {
         sim.run(10).unwrap();
-        worst = worst.max((energy(&sim) - e0).abs() / ke);
+        t.push(sim.time());
+        e.push(energy(&sim));
     }
-    worst
+    let n = t.len() as f64;
+    let (tm, em) = (t.iter().sum::<f64>() / n, e.iter().sum::<f64>() / n);
+    let slope = t.iter().zip(&e).map(|(a, b)| (a - tm) * (b - em)).sum::<f64>()
+        / t.iter().map(|a| (a - tm).powi(2)).sum::<f64>();
+    let block = (1.0 / (10.0 * dt)).round() as usize;
+    let mut sq = 0.0;
+    for chunk in e.chunks_exact(block) {
+        let m = chunk.iter().sum::<f64>() / block as f64;
+        sq += chunk.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+    }
+    let rms = (sq / (e.len() / block * block) as f64).sqrt();
+    (rms / ke, slope * (t[t.len() - 1] - t[0]) / ke)
 }
 
 #[test]
 fn body_in_conservative_fluid_conserves_energy() {
-    let de = nve_with_body(0.01, 10_000);
-    let de_half = nve_with_body(0.005, 20_000);
-    assert!(de < 1e-3, "energy error {de:e} of the kinetic energy");
-    let ratio = de / de_half;
-    eprintln!("body in conservative fluid: max |ΔE|/KE = {de:e} (dt 0.01), {de_half:e} (dt 0.005)");
+    let (rms, drift) = nve_with_body(0.01, 10_000);
+    let (rms_half, drift_half) = nve_with_body(0.005, 20_000);
+    eprintln!(
+        "body in conservative fluid: energy RMS/KE {rms:e} (dt 0.01), {rms_half:e} (dt 0.005); drift/KE {drift:e}, {drift_half:e}"
+    );
+    // The bounded error must be small and shrink as dt².
+    assert!(rms < 1e-3, "energy fluctuation {rms:e} of the kinetic energy");
+    let ratio = rms / rms_half;
     assert!(
         (2.5..6.0).contains(&ratio),
-        "energy error {de:e} at dt = 0.01, {de_half:e} at 0.005: ratio {ratio}, expected ≈ 4"
+        "energy fluctuation {rms:e} at dt = 0.01, {rms_half:e} at 0.005: ratio {ratio}, expected ≈ 4"
     );
+    // No systematic drift: a missing torque or an inconsistent force shows up as per cents.
+    assert!(drift.abs() < 5e-3 && drift_half.abs() < 5e-3, "drift {drift:e}, {drift_half:e} of the kinetic energy");
 }
 
 #[test]
