@@ -1,0 +1,557 @@
+//! The biofilm configuration: one TOML schema for every parameter of the model, with defaults,
+//! presets, range checks that name the key, and a commented rendering (`biofilm config`).
+//!
+//! Units: lengths in rc, energies in kBT, times in τ0. Harmonic bonds use U = K (l − l0)².
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// A configuration problem, naming the key.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The TOML could not be parsed into the schema (unknown key, wrong type, syntax).
+    #[error("{0}")]
+    Parse(String),
+    /// A value is out of range.
+    #[error("invalid value for `{key}`: {value}; allowed: {allowed}")]
+    Invalid {
+        /// Dotted key, e.g. `crosslinks.e_a`.
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+}
+
+fn invalid(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
+}
+
+/// Box and density.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BoxConfig {
+    /// Edge of the cubic periodic box (rc).
+    pub length: f64,
+    /// Total bead number density ρ (beads per rc³), solvent filling what the rest leaves.
+    pub density: f64,
+}
+
+/// DPD pair coefficients for the species s (solvent), p (EPS polymer), b (bacterial shell).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Interactions {
+    /// Friction γ of every pair (σ² = 2γkBT).
+    pub gamma: f64,
+    /// Repulsion A between solvent beads.
+    pub a_ss: f64,
+    /// Repulsion A solvent–polymer.
+    pub a_sp: f64,
+    /// Repulsion A solvent–bacterium.
+    pub a_sb: f64,
+    /// Repulsion A polymer–polymer.
+    pub a_pp: f64,
+    /// Repulsion A polymer–bacterium.
+    pub a_pb: f64,
+    /// Repulsion A bacterium–bacterium (beads of different bacteria).
+    pub a_bb: f64,
+    /// Whether bonded pairs (backbone and crosslinks) keep their DPD pair force.
+    pub bonded_pairs_interact: bool,
+}
+
+/// Bacteria: rigid sphero-cylindrical shells of beads.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Bacteria {
+    /// Number of bacteria.
+    pub count: usize,
+    /// Radius R of the cylinder and of the caps (rc).
+    pub radius: f64,
+    /// Length Lc of the cylindrical part (rc).
+    pub length: f64,
+    /// Beads on each shell.
+    pub beads: usize,
+    /// Sticky-area fraction r: the fraction of each shell's beads that can hold a crosslink.
+    pub sticky_fraction: f64,
+}
+
+/// EPS polymers: freely jointed bead–spring chains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Polymers {
+    /// Number of chains.
+    pub chains: usize,
+    /// Beads per chain.
+    pub length: usize,
+    /// Backbone stiffness K_p (U = K_p (l − l0)²).
+    pub bond_k: f64,
+    /// Backbone rest length l0 (rc).
+    pub bond_l0: f64,
+}
+
+/// Which kinetic Monte Carlo scheme updates the crosslinks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    /// The paper's: a fixed number of events per window, each chosen with probability λ/Σλ.
+    Paper,
+    /// Exact stochastic simulation inside each window at rates ν·λ.
+    Ssa,
+}
+
+/// Crosslinks and their kinetics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Crosslinks {
+    /// Stiffness K_CL (U = K_CL (l − l_CL)²).
+    pub k: f64,
+    /// Rest length l_CL (rc).
+    pub l0: f64,
+    /// Binding energy E_e of a polymer–polymer crosslink (kBT).
+    pub e_pp: f64,
+    /// Binding energy E_e of a polymer–bacterium crosslink (kBT).
+    pub e_pb: f64,
+    /// Activation energy E_a (kBT).
+    pub e_a: f64,
+    /// Update interval τ_G (τ0); must be a whole number of time steps.
+    pub tau_g: f64,
+    /// Smallest distance at which a crosslink can form (rc).
+    pub r_min: f64,
+    /// Largest distance at which a crosslink can form (rc).
+    pub r_max: f64,
+    /// A crosslink stretched beyond this length (R_max, rc) breaks at the next update.
+    pub r_break: f64,
+    /// Kinetic scheme.
+    pub scheme: Scheme,
+    /// `paper` scheme: events per window.
+    pub events_per_window: usize,
+    /// `ssa` scheme: attempt frequency ν (per τ0).
+    pub attempt_frequency: f64,
+}
+
+/// Integration, run lengths and output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Run {
+    /// Time step dt (τ0).
+    pub dt: f64,
+    /// Verlet skin (rc); a performance setting, results do not depend on it.
+    pub skin: f64,
+    /// Equilibration without crosslinks (τ0).
+    pub equilibration: f64,
+    /// Production with crosslink kinetics (τ0).
+    pub production: f64,
+    /// Interval of the CSV time series (τ0).
+    pub thermo_every: f64,
+    /// Interval of trajectory frames (τ0).
+    pub trajectory_every: f64,
+    /// Random seed of the whole run (structure, velocities, pair noise, kinetics).
+    pub seed: u64,
+    /// Worker threads (results are bit-identical for any number).
+    pub threads: usize,
+}
+
+/// The whole configuration.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Box and density.
+    #[serde(rename = "box")]
+    pub bx: BoxConfig,
+    /// Pair coefficients.
+    pub interactions: Interactions,
+    /// Bacteria.
+    pub bacteria: Bacteria,
+    /// EPS polymers.
+    pub polymers: Polymers,
+    /// Crosslinks and kinetics.
+    pub crosslinks: Crosslinks,
+    /// Integration and output.
+    pub run: Run,
+}
+
+impl Default for BoxConfig {
+    fn default() -> Self {
+        Self { length: 16.0, density: 3.0 }
+    }
+}
+
+impl Default for Interactions {
+    fn default() -> Self {
+        Self {
+            gamma: 4.5,
+            a_ss: 25.0,
+            a_sp: 25.0,
+            a_sb: 25.0,
+            a_pp: 30.0,
+            a_pb: 30.0,
+            a_bb: 30.0,
+            bonded_pairs_interact: true,
+        }
+    }
+}
+
+impl Default for Bacteria {
+    fn default() -> Self {
+        Self { count: 4, radius: 2.0, length: 5.0, beads: 440, sticky_fraction: 0.2 }
+    }
+}
+
+impl Default for Polymers {
+    fn default() -> Self {
+        Self { chains: 16, length: 50, bond_k: 30.0, bond_l0: 0.7 }
+    }
+}
+
+impl Default for Crosslinks {
+    fn default() -> Self {
+        Self {
+            k: 30.0,
+            l0: 0.5,
+            e_pp: 4.0,
+            e_pb: 4.0,
+            e_a: 4.0,
+            tau_g: 2.0,
+            r_min: 0.0,
+            r_max: 1.0,
+            r_break: 1.0,
+            scheme: Scheme::Ssa,
+            events_per_window: 1,
+            attempt_frequency: 1.0,
+        }
+    }
+}
+
+impl Default for Run {
+    fn default() -> Self {
+        Self {
+            dt: 0.01,
+            skin: 0.3,
+            equilibration: 20.0,
+            production: 300.0,
+            thermo_every: 1.0,
+            trajectory_every: 20.0,
+            seed: 1,
+            threads: 2,
+        }
+    }
+}
+
+/// One key of [`Config::documented_toml`]: name, value, comment.
+type DocumentedKey = (&'static str, toml::Value, &'static str);
+
+/// The named presets.
+pub const PRESETS: [&str; 2] = ["default", "paper"];
+
+impl Config {
+    /// A named preset: `default` (small: 4 bacteria, 16 chains of 50, box 16, a few minutes on
+    /// 2 cores) or `paper` (the paper's 184 bacteria of 440 beads and 80 chains of 100 at ρ = 3,
+    /// in a box of edge 45: about 273 000 beads, bacteria filling ~19 % of the volume, and the
+    /// paper's protocol of 10⁵ τ0 equilibration and 2·10⁵ τ0 production).
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "default" => Ok(Self::default()),
+            "paper" => {
+                let mut c = Self::default();
+                c.bx.length = 45.0;
+                c.bacteria.count = 184;
+                c.polymers = Polymers { chains: 80, length: 100, ..Polymers::default() };
+                c.run.equilibration = 1e5;
+                c.run.production = 2e5;
+                c.run.trajectory_every = 1000.0;
+                c.run.thermo_every = 10.0;
+                Ok(c)
+            }
+            other => Err(invalid("preset", other, format!("one of {PRESETS:?}"))),
+        }
+    }
+
+    /// Parses TOML (missing keys take their defaults) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Number of time steps in a duration of `t` τ0, which must be a whole number of steps.
+    pub fn steps(&self, key: &str, t: f64) -> Result<u64, ConfigError> {
+        let n = t / self.run.dt;
+        if !(n.is_finite() && n >= 0.0 && (n - n.round()).abs() < 1e-6 * n.max(1.0)) {
+            return Err(invalid(key, t, format!("a non-negative multiple of run.dt = {}", self.run.dt)));
+        }
+        Ok(n.round() as u64)
+    }
+
+    /// Checks every value, naming the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64| {
+            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(invalid(key, v, "a positive finite number")) }
+        };
+        let non_negative = |key: &str, v: f64| {
+            if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(invalid(key, v, "a finite number ≥ 0")) }
+        };
+        positive("box.length", self.bx.length)?;
+        positive("box.density", self.bx.density)?;
+        let i = &self.interactions;
+        non_negative("interactions.gamma", i.gamma)?;
+        for (k, v) in
+            [("a_ss", i.a_ss), ("a_sp", i.a_sp), ("a_sb", i.a_sb), ("a_pp", i.a_pp), ("a_pb", i.a_pb), ("a_bb", i.a_bb)]
+        {
+            if !v.is_finite() {
+                return Err(invalid(&format!("interactions.{k}"), v, "a finite repulsion"));
+            }
+        }
+        let b = &self.bacteria;
+        positive("bacteria.radius", b.radius)?;
+        non_negative("bacteria.length", b.length)?;
+        if b.count > 0 && b.beads < 4 {
+            return Err(invalid("bacteria.beads", b.beads, "at least 4 beads per shell"));
+        }
+        if !(0.0..=1.0).contains(&b.sticky_fraction) {
+            return Err(invalid("bacteria.sticky_fraction", b.sticky_fraction, "a fraction r in [0, 1]"));
+        }
+        let p = &self.polymers;
+        if p.chains > 0 && p.length < 2 {
+            return Err(invalid("polymers.length", p.length, "at least 2 beads per chain"));
+        }
+        non_negative("polymers.bond_k", p.bond_k)?;
+        positive("polymers.bond_l0", p.bond_l0)?;
+        let x = &self.crosslinks;
+        non_negative("crosslinks.k", x.k)?;
+        non_negative("crosslinks.l0", x.l0)?;
+        for (k, v) in [("e_pp", x.e_pp), ("e_pb", x.e_pb)] {
+            if !v.is_finite() {
+                return Err(invalid(&format!("crosslinks.{k}"), v, "a finite binding energy"));
+            }
+        }
+        non_negative("crosslinks.e_a", x.e_a)?;
+        positive("crosslinks.tau_g", x.tau_g)?;
+        non_negative("crosslinks.r_min", x.r_min)?;
+        if !(x.r_max > x.r_min && x.r_max.is_finite()) {
+            return Err(invalid("crosslinks.r_max", x.r_max, format!("a finite distance above r_min = {}", x.r_min)));
+        }
+        positive("crosslinks.r_break", x.r_break)?;
+        let range = 1.0 + self.run.skin;
+        if x.r_max > range {
+            return Err(invalid(
+                "crosslinks.r_max",
+                x.r_max,
+                format!("at most cutoff + skin = {range} (candidates come from the neighbour list)"),
+            ));
+        }
+        if x.scheme == Scheme::Paper && x.events_per_window == 0 {
+            return Err(invalid("crosslinks.events_per_window", 0, "at least 1"));
+        }
+        positive("crosslinks.attempt_frequency", x.attempt_frequency)?;
+        let r = &self.run;
+        positive("run.dt", r.dt)?;
+        positive("run.skin", r.skin)?;
+        non_negative("run.equilibration", r.equilibration)?;
+        non_negative("run.production", r.production)?;
+        positive("run.thermo_every", r.thermo_every)?;
+        positive("run.trajectory_every", r.trajectory_every)?;
+        if r.threads == 0 {
+            return Err(invalid("run.threads", 0, "at least 1"));
+        }
+        self.steps("crosslinks.tau_g", x.tau_g)?;
+        self.steps("run.equilibration", r.equilibration)?;
+        self.steps("run.production", r.production)?;
+        self.steps("run.thermo_every", r.thermo_every)?;
+        self.steps("run.trajectory_every", r.trajectory_every)?;
+        // The bacteria must fit: their total volume below the box volume, and one bacterium
+        // (with a bead's clearance) shorter than the box.
+        let v_box = self.bx.length.powi(3);
+        let (rad, lc) = (b.radius + 0.5, b.length);
+        let v_one = std::f64::consts::PI * rad * rad * lc + 4.0 / 3.0 * std::f64::consts::PI * rad.powi(3);
+        if b.count > 0 && (lc + 2.0 * rad > self.bx.length || b.count as f64 * v_one > 0.6 * v_box) {
+            return Err(invalid(
+                "box.length",
+                self.bx.length,
+                format!(
+                    "a box that holds {} bacteria of length {} and radius {} (their volume must stay below 60 % of the box)",
+                    b.count,
+                    lc + 2.0 * b.radius,
+                    b.radius
+                ),
+            ));
+        }
+        if self.bx.length < 2.0 * range {
+            return Err(invalid(
+                "box.length",
+                self.bx.length,
+                format!("at least twice cutoff + skin = {}", 2.0 * range),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The configuration as TOML with a comment (meaning and unit) on every key.
+    pub fn documented_toml(&self) -> String {
+        let mut out = String::from(
+            "# biofilm configuration. Units: lengths in rc, energies in kBT, times in τ0.\n# Harmonic bonds: U = K (l − l0)². Missing keys take these defaults; unknown keys are errors.\n",
+        );
+        let value = |v: toml::Value| v.to_string();
+        let sections: Vec<(&str, &str, Vec<DocumentedKey>)> = vec![
+            (
+                "box",
+                "Periodic cubic box.",
+                vec![
+                    ("length", self.bx.length.into(), "box edge (rc)"),
+                    (
+                        "density",
+                        self.bx.density.into(),
+                        "total bead number density ρ (per rc³); solvent fills the rest",
+                    ),
+                ],
+            ),
+            (
+                "interactions",
+                "DPD pair force F = [A w − γ w² (r̂·v) + σ w θ/√dt] r̂, w = 1 − r/rc, σ² = 2γkBT; s solvent, p polymer, b bacterium.",
+                vec![
+                    ("gamma", self.interactions.gamma.into(), "friction γ of every pair"),
+                    ("a_ss", self.interactions.a_ss.into(), "repulsion A solvent–solvent (kBT/rc)"),
+                    ("a_sp", self.interactions.a_sp.into(), "repulsion A solvent–polymer"),
+                    ("a_sb", self.interactions.a_sb.into(), "repulsion A solvent–bacterium"),
+                    ("a_pp", self.interactions.a_pp.into(), "repulsion A polymer–polymer"),
+                    ("a_pb", self.interactions.a_pb.into(), "repulsion A polymer–bacterium"),
+                    ("a_bb", self.interactions.a_bb.into(), "repulsion A between beads of different bacteria"),
+                    (
+                        "bonded_pairs_interact",
+                        self.interactions.bonded_pairs_interact.into(),
+                        "whether bonded pairs keep their DPD pair force",
+                    ),
+                ],
+            ),
+            (
+                "bacteria",
+                "Rigid sphero-cylindrical shells of beads.",
+                vec![
+                    ("count", (self.bacteria.count as i64).into(), "number of bacteria"),
+                    ("radius", self.bacteria.radius.into(), "radius R of cylinder and caps (rc)"),
+                    ("length", self.bacteria.length.into(), "length Lc of the cylindrical part (rc)"),
+                    ("beads", (self.bacteria.beads as i64).into(), "beads per shell"),
+                    (
+                        "sticky_fraction",
+                        self.bacteria.sticky_fraction.into(),
+                        "sticky-area fraction r in [0, 1]: shell beads that can hold a crosslink",
+                    ),
+                ],
+            ),
+            (
+                "polymers",
+                "EPS: freely jointed bead–spring chains; every polymer bead is a linker.",
+                vec![
+                    ("chains", (self.polymers.chains as i64).into(), "number of chains"),
+                    ("length", (self.polymers.length as i64).into(), "beads per chain"),
+                    ("bond_k", self.polymers.bond_k.into(), "backbone stiffness K_p (kBT/rc²)"),
+                    ("bond_l0", self.polymers.bond_l0.into(), "backbone rest length (rc)"),
+                ],
+            ),
+            (
+                "crosslinks",
+                "Reversible crosslinks: creation λc = exp(−E_a), breakage λb = exp(−(E_a − U_bs(l))), U_bs = K (l − l0)² − E_e.",
+                vec![
+                    ("k", self.crosslinks.k.into(), "crosslink stiffness K_CL (kBT/rc²)"),
+                    ("l0", self.crosslinks.l0.into(), "crosslink rest length l_CL (rc)"),
+                    ("e_pp", self.crosslinks.e_pp.into(), "binding energy E_e of polymer–polymer crosslinks (kBT)"),
+                    ("e_pb", self.crosslinks.e_pb.into(), "binding energy E_e of polymer–bacterium crosslinks (kBT)"),
+                    ("e_a", self.crosslinks.e_a.into(), "activation energy E_a (kBT)"),
+                    ("tau_g", self.crosslinks.tau_g.into(), "update interval τ_G (τ0), a whole number of steps"),
+                    ("r_min", self.crosslinks.r_min.into(), "smallest distance at which a crosslink forms (rc)"),
+                    (
+                        "r_max",
+                        self.crosslinks.r_max.into(),
+                        "largest distance at which a crosslink forms (rc), at most 1 + run.skin",
+                    ),
+                    (
+                        "r_break",
+                        self.crosslinks.r_break.into(),
+                        "R_max: crosslinks longer than this break at the next update (rc)",
+                    ),
+                    (
+                        "scheme",
+                        toml::Value::String(match self.crosslinks.scheme {
+                            Scheme::Paper => "paper".into(),
+                            Scheme::Ssa => "ssa".into(),
+                        }),
+                        "\"paper\" (fixed events per window, chosen ∝ λ) or \"ssa\" (exact stochastic simulation at rates ν·λ)",
+                    ),
+                    (
+                        "events_per_window",
+                        (self.crosslinks.events_per_window as i64).into(),
+                        "paper scheme: events per window",
+                    ),
+                    (
+                        "attempt_frequency",
+                        self.crosslinks.attempt_frequency.into(),
+                        "ssa scheme: attempt frequency ν (per τ0)",
+                    ),
+                ],
+            ),
+            (
+                "run",
+                "Integration, run lengths and output.",
+                vec![
+                    ("dt", self.run.dt.into(), "time step (τ0)"),
+                    ("skin", self.run.skin.into(), "Verlet skin (rc); performance only"),
+                    ("equilibration", self.run.equilibration.into(), "equilibration without crosslinks (τ0)"),
+                    ("production", self.run.production.into(), "production with crosslink kinetics (τ0)"),
+                    ("thermo_every", self.run.thermo_every.into(), "interval of the CSV time series (τ0)"),
+                    ("trajectory_every", self.run.trajectory_every.into(), "interval of trajectory frames (τ0)"),
+                    ("seed", toml::Value::Integer(self.run.seed as i64), "random seed of everything in the run"),
+                    ("threads", (self.run.threads as i64).into(), "worker threads (results do not depend on it)"),
+                ],
+            ),
+        ];
+        for (name, about, keys) in sections {
+            out.push_str(&format!("\n# {about}\n[{name}]\n"));
+            for (k, v, c) in keys {
+                out.push_str(&format!("{k} = {}  # {c}\n", value(v)));
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn documented_toml_round_trips_and_lists_every_key() {
+        for name in PRESETS {
+            let c = Config::preset(name).unwrap();
+            c.validate().unwrap();
+            let text = c.documented_toml();
+            assert_eq!(Config::from_toml(&text).unwrap(), c, "{name}");
+            // Every key serde knows appears in the documented rendering.
+            let plain: toml::Table = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+            let documented: toml::Table = toml::from_str(&text).unwrap();
+            for (section, table) in &plain {
+                for key in table.as_table().unwrap().keys() {
+                    assert!(documented[section].as_table().unwrap().contains_key(key), "{section}.{key} undocumented");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_configs_name_the_key() {
+        let cases = [
+            ("[crosslinks]\ne_aa = 3.0\n", "e_aa"),
+            ("[crosslinks]\ne_a = -1.0\n", "crosslinks.e_a"),
+            ("[bacteria]\nsticky_fraction = 1.5\n", "bacteria.sticky_fraction"),
+            ("[box]\nlength = 8.0\n", "box.length"),
+            ("[run]\ndt = 0.0\n", "run.dt"),
+            ("[crosslinks]\ntau_g = 0.015\n", "crosslinks.tau_g"),
+            ("[crosslinks]\nscheme = \"fast\"\n", "scheme"),
+            ("[crosslinks]\nr_max = 2.0\n", "crosslinks.r_max"),
+            ("[boxx]\nlength = 8.0\n", "boxx"),
+        ];
+        for (text, key) in cases {
+            let e = Config::from_toml(text).unwrap_err().to_string();
+            assert!(e.contains(key), "error for {text:?} does not name {key}: {e}");
+        }
+    }
+}

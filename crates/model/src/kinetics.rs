@@ -1,0 +1,454 @@
+//! Crosslink kinetics: the Gillespie-inspired update of `MODEL.md`, in the paper's scheme and
+//! as an exact stochastic simulation (SSA).
+//!
+//! Every τ_G the propensities are evaluated from the geometry at that moment and frozen over
+//! the window (energies in kBT, lengths in rc, times in τ0):
+//!
+//! ```text
+//! creation of a free eligible pair:       λc = exp(−E_a)
+//! breakage of a crosslink of length l:     λb = exp(−(E_a − U_bs(l))),  U_bs = K (l − l_CL)² − E_e
+//! ```
+//!
+//! so that a pair held at distance l is bonded with probability 1 / (1 + exp(U_bs(l))).
+//! Crosslinks longer than R_max break first. Then
+//! - `paper`: a fixed number of events, each chosen with probability λ_k / Σλ;
+//! - `ssa`: events at rates ν·λ_k drawn one after another (Gillespie's direct method) until the
+//!   window's time is used up.
+//!
+//! In both, a linker that becomes busy or free changes which pairs may form next: the
+//! propensities are updated after every event. The window's random numbers come from a
+//! generator seeded by (seed, window index), so a resumed run draws the same ones.
+
+use crate::config::{Crosslinks, Scheme};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Marks a linker without a crosslink.
+pub const FREE: u32 = u32::MAX;
+
+/// The two kinds of crosslink.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Channel {
+    /// Between polymer beads of different chains.
+    PolymerPolymer,
+    /// Between a polymer bead and a sticky bacterial bead.
+    PolymerBacterium,
+}
+
+impl Channel {
+    /// Short name used in tables and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::PolymerPolymer => "pp",
+            Channel::PolymerBacterium => "pb",
+        }
+    }
+}
+
+/// A pair of free-or-busy linkers that may form a crosslink (eligible by type and distance).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// First tag.
+    pub a: u32,
+    /// Second tag.
+    pub b: u32,
+    /// Channel the crosslink would belong to.
+    pub channel: Channel,
+    /// Distance at the start of the window.
+    pub length: f64,
+}
+
+/// An existing crosslink with its length at the start of the window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Link {
+    /// First tag.
+    pub a: u32,
+    /// Second tag.
+    pub b: u32,
+    /// Channel.
+    pub channel: Channel,
+    /// Length at the start of the window.
+    pub length: f64,
+}
+
+/// What happened to a crosslink.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EventKind {
+    /// A crosslink formed.
+    Create,
+    /// A crosslink broke by the kinetics.
+    Break,
+    /// A crosslink longer than R_max broke.
+    Forced,
+}
+
+/// One creation or breakage, for the event log.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Time since the start of the window (τ0; 0 for forced breaks and in the paper scheme).
+    pub offset: f64,
+    /// Creation or breakage.
+    pub kind: EventKind,
+    /// First tag.
+    pub a: u32,
+    /// Second tag.
+    pub b: u32,
+    /// Channel.
+    pub channel: Channel,
+    /// Length of the pair when the window started.
+    pub length: f64,
+}
+
+/// The rate law.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rates {
+    k: f64,
+    l0: f64,
+    e_pp: f64,
+    e_pb: f64,
+    e_a: f64,
+}
+
+impl Rates {
+    /// The rates of a crosslink configuration.
+    pub fn new(c: &Crosslinks) -> Self {
+        Self { k: c.k, l0: c.l0, e_pp: c.e_pp, e_pb: c.e_pb, e_a: c.e_a }
+    }
+
+    /// Shifted bond energy U_bs(l) = K (l − l_CL)² − E_e of the channel.
+    pub fn u_bs(&self, channel: Channel, l: f64) -> f64 {
+        let e = match channel {
+            Channel::PolymerPolymer => self.e_pp,
+            Channel::PolymerBacterium => self.e_pb,
+        };
+        self.k * (l - self.l0).powi(2) - e
+    }
+
+    /// Creation propensity exp(−E_a).
+    pub fn creation(&self) -> f64 {
+        (-self.e_a).exp()
+    }
+
+    /// Breakage propensity exp(−(E_a − U_bs(l))).
+    pub fn breakage(&self, channel: Channel, l: f64) -> f64 {
+        (-(self.e_a - self.u_bs(channel, l))).exp()
+    }
+}
+
+/// The kinetic Monte Carlo of the crosslinks: who holds a crosslink with whom.
+#[derive(Clone, Debug)]
+pub struct Crosslinker {
+    rates: Rates,
+    scheme: Scheme,
+    tau_g: f64,
+    nu: f64,
+    events_per_window: usize,
+    r_break: f64,
+    seed: u64,
+    partner: Vec<u32>,
+}
+
+/// Active creation candidates with O(1) insertion, removal and uniform choice.
+struct ActiveSet {
+    items: Vec<usize>,
+    slot: Vec<usize>,
+}
+
+impl ActiveSet {
+    fn new(n: usize) -> Self {
+        Self { items: Vec::new(), slot: vec![usize::MAX; n] }
+    }
+    fn insert(&mut self, c: usize) {
+        if self.slot[c] == usize::MAX {
+            self.slot[c] = self.items.len();
+            self.items.push(c);
+        }
+    }
+    fn remove(&mut self, c: usize) {
+        let s = self.slot[c];
+        if s != usize::MAX {
+            self.items.swap_remove(s);
+            if s < self.items.len() {
+                self.slot[self.items[s]] = s;
+            }
+            self.slot[c] = usize::MAX;
+        }
+    }
+}
+
+impl Crosslinker {
+    /// Kinetics for `n_particles` tags with the crosslink settings `c`, seeded by `seed`.
+    pub fn new(c: &Crosslinks, n_particles: usize, seed: u64) -> Self {
+        Self {
+            rates: Rates::new(c),
+            scheme: c.scheme,
+            tau_g: c.tau_g,
+            nu: c.attempt_frequency,
+            events_per_window: c.events_per_window,
+            r_break: c.r_break,
+            seed,
+            partner: vec![FREE; n_particles],
+        }
+    }
+
+    /// The rate law.
+    pub fn rates(&self) -> &Rates {
+        &self.rates
+    }
+
+    /// Partner of each tag, or [`FREE`].
+    pub fn partners(&self) -> &[u32] {
+        &self.partner
+    }
+
+    /// Restores the partners (from a checkpoint, or when crosslinks are set up by hand).
+    pub fn set_partner(&mut self, a: u32, b: u32) {
+        self.partner[a as usize] = b;
+        self.partner[b as usize] = a;
+    }
+
+    fn is_free(&self, t: u32) -> bool {
+        self.partner[t as usize] == FREE
+    }
+
+    /// Runs window number `window`: forced breakage, then the scheme's events. `candidates` are
+    /// the eligible pairs by type and distance (busy or not), `links` the existing crosslinks,
+    /// each with its length now. Returns the events in the order they happened; the partners
+    /// are already updated.
+    pub fn window(&mut self, window: u64, candidates: &[Candidate], links: &[Link]) -> Vec<Event> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(
+            self.seed ^ window.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x6b69_6e65_7469_6373,
+        );
+        let mut events = Vec::new();
+        // Existing crosslinks: forced breakage first, the rest with frozen breakage propensities.
+        let mut alive: Vec<(Link, f64)> = Vec::with_capacity(links.len());
+        for &l in links {
+            debug_assert_eq!(self.partner[l.a as usize], l.b);
+            if l.length > self.r_break {
+                self.partner[l.a as usize] = FREE;
+                self.partner[l.b as usize] = FREE;
+                events.push(Event {
+                    offset: 0.0,
+                    kind: EventKind::Forced,
+                    a: l.a,
+                    b: l.b,
+                    channel: l.channel,
+                    length: l.length,
+                });
+            } else {
+                alive.push((l, self.rates.breakage(l.channel, l.length)));
+            }
+        }
+        // Creation candidates, indexed by linker.
+        let mut by_linker: HashMap<u32, Vec<usize>> = HashMap::new();
+        let mut active = ActiveSet::new(candidates.len());
+        for (k, c) in candidates.iter().enumerate() {
+            by_linker.entry(c.a).or_default().push(k);
+            by_linker.entry(c.b).or_default().push(k);
+            if self.is_free(c.a) && self.is_free(c.b) {
+                active.insert(k);
+            }
+        }
+        let lc = self.rates.creation();
+        let mut t = 0.0;
+        let mut done = 0usize;
+        loop {
+            let b_total: f64 = alive.iter().map(|(_, p)| p).sum();
+            let total = lc * active.items.len() as f64 + b_total;
+            if total <= 0.0 {
+                break;
+            }
+            match self.scheme {
+                Scheme::Paper => {
+                    if done == self.events_per_window {
+                        break;
+                    }
+                }
+                Scheme::Ssa => {
+                    let u: f64 = rng.random();
+                    t += -(1.0 - u).ln() / (self.nu * total);
+                    if t > self.tau_g {
+                        break;
+                    }
+                }
+            }
+            done += 1;
+            let pick = rng.random::<f64>() * total;
+            let creation_total = lc * active.items.len() as f64;
+            let offset = if self.scheme == Scheme::Ssa { t } else { 0.0 };
+            if pick < creation_total {
+                let k = active.items[((pick / lc) as usize).min(active.items.len() - 1)];
+                let c = candidates[k];
+                self.partner[c.a as usize] = c.b;
+                self.partner[c.b as usize] = c.a;
+                for x in [c.a, c.b] {
+                    for &other in &by_linker[&x] {
+                        active.remove(other);
+                    }
+                }
+                alive.push((
+                    Link { a: c.a, b: c.b, channel: c.channel, length: c.length },
+                    self.rates.breakage(c.channel, c.length),
+                ));
+                events.push(Event {
+                    offset,
+                    kind: EventKind::Create,
+                    a: c.a,
+                    b: c.b,
+                    channel: c.channel,
+                    length: c.length,
+                });
+            } else {
+                let mut rest = pick - creation_total;
+                let mut chosen = alive.len() - 1;
+                for (n, (_, p)) in alive.iter().enumerate() {
+                    if rest < *p {
+                        chosen = n;
+                        break;
+                    }
+                    rest -= p;
+                }
+                let (l, _) = alive.swap_remove(chosen);
+                self.partner[l.a as usize] = FREE;
+                self.partner[l.b as usize] = FREE;
+                for x in [l.a, l.b] {
+                    if let Some(list) = by_linker.get(&x) {
+                        for &k in list {
+                            let c = candidates[k];
+                            if self.is_free(c.a) && self.is_free(c.b) {
+                                active.insert(k);
+                            }
+                        }
+                    }
+                }
+                events.push(Event {
+                    offset,
+                    kind: EventKind::Break,
+                    a: l.a,
+                    b: l.b,
+                    channel: l.channel,
+                    length: l.length,
+                });
+            }
+        }
+        events
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Crosslinks;
+
+    fn settings(scheme: Scheme) -> Crosslinks {
+        Crosslinks { scheme, ..Crosslinks::default() }
+    }
+
+    /// Runs `windows` windows over `m` isolated pairs (tags 2k, 2k+1) held at length `l` in
+    /// `channel`, returning the bonded fraction sampled at each window's end.
+    fn occupancy(c: &Crosslinks, m: usize, l: f64, channel: Channel, windows: u64, seed: u64) -> Vec<f64> {
+        let mut x = Crosslinker::new(c, 2 * m, seed);
+        let cands: Vec<Candidate> =
+            (0..m as u32).map(|k| Candidate { a: 2 * k, b: 2 * k + 1, channel, length: l }).collect();
+        let mut out = Vec::with_capacity(windows as usize);
+        for w in 0..windows {
+            let links: Vec<Link> = (0..m as u32)
+                .filter(|&k| x.partners()[2 * k as usize] != FREE)
+                .map(|k| Link { a: 2 * k, b: 2 * k + 1, channel, length: l })
+                .collect();
+            x.window(w, &cands, &links);
+            out.push(x.partners().iter().step_by(2).filter(|&&p| p != FREE).count() as f64 / m as f64);
+        }
+        out
+    }
+
+    fn mean_err(x: &[f64], blocks: usize) -> (f64, f64) {
+        let len = x.len() / blocks;
+        let b: Vec<f64> = (0..blocks).map(|k| x[k * len..(k + 1) * len].iter().sum::<f64>() / len as f64).collect();
+        let m = b.iter().sum::<f64>() / blocks as f64;
+        let v = b.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (blocks - 1) as f64;
+        (m, (v / blocks as f64).sqrt())
+    }
+
+    /// SSA: a pair held at distance l is bonded with probability 1/(1 + exp(U_bs(l))), for
+    /// both channels, bound and unbound lengths, within four standard errors.
+    #[test]
+    fn ssa_obeys_detailed_balance() {
+        let mut c = settings(Scheme::Ssa);
+        c.e_pb = 2.5;
+        for (l, channel) in [
+            (0.5, Channel::PolymerPolymer),
+            (0.85, Channel::PolymerPolymer),
+            (0.3, Channel::PolymerBacterium),
+            (0.95, Channel::PolymerBacterium),
+        ] {
+            let rates = Rates::new(&c);
+            let expected = 1.0 / (1.0 + rates.u_bs(channel, l).exp());
+            let (m, e) = mean_err(&occupancy(&c, 200, l, channel, 20_000, 7)[2000..], 20);
+            eprintln!("ssa {channel:?} l = {l}: bonded {m:.4} ± {e:.4}, Boltzmann {expected:.4}");
+            assert!((m - expected).abs() < 4.0 * e, "l = {l} {channel:?}: {m} ± {e}, expected {expected}");
+        }
+    }
+
+    /// The paper scheme (one event per window) samples the jump chain of the birth–death
+    /// process, not the time average: for m equal pairs the number bonded n has
+    /// π(n) ∝ C(m, n) (λc/λb)ⁿ D(n), D(n) = (m − n) λc + n λb. Measured against that, and the
+    /// deviation from the Boltzmann value is reported.
+    #[test]
+    fn paper_scheme_samples_its_jump_chain() {
+        let c = settings(Scheme::Paper);
+        let (m, l, channel) = (40usize, 0.75, Channel::PolymerPolymer);
+        let rates = Rates::new(&c);
+        let (lc, lb) = (rates.creation(), rates.breakage(channel, l));
+        // log π(n) up to a constant.
+        let logp: Vec<f64> = (0..=m)
+            .map(|n| {
+                let binom: f64 = (1..=m).map(|k| (k as f64).ln()).sum::<f64>()
+                    - (1..=n).map(|k| (k as f64).ln()).sum::<f64>()
+                    - (1..=m - n).map(|k| (k as f64).ln()).sum::<f64>();
+                binom + n as f64 * (lc / lb).ln() + ((m - n) as f64 * lc + n as f64 * lb).ln()
+            })
+            .collect();
+        let mx = logp.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = logp.iter().map(|x| (x - mx).exp()).sum();
+        let predicted = logp.iter().enumerate().map(|(n, x)| n as f64 * (x - mx).exp()).sum::<f64>() / z / m as f64;
+        let boltzmann = 1.0 / (1.0 + rates.u_bs(channel, l).exp());
+        let (got, err) = mean_err(&occupancy(&c, m, l, channel, 400_000, 3)[10_000..], 20);
+        eprintln!("paper scheme: bonded {got:.4} ± {err:.4}; jump chain {predicted:.4}; Boltzmann {boltzmann:.4}");
+        assert!((got - predicted).abs() < 4.0 * err, "{got} ± {err}, jump chain predicts {predicted}");
+        // The scheme is measurably off the Boltzmann value here.
+        assert!((predicted - boltzmann).abs() > 10.0 * err, "jump chain {predicted} vs Boltzmann {boltzmann}");
+    }
+
+    #[test]
+    fn forced_breakage_and_one_crosslink_per_linker() {
+        let c = settings(Scheme::Ssa);
+        let mut x = Crosslinker::new(&c, 6, 1);
+        x.set_partner(0, 1);
+        // 0 and 2 compete for 1 … all pairs among six linkers, both channels.
+        let mut cands = Vec::new();
+        for a in 0..6u32 {
+            for b in a + 1..6 {
+                cands.push(Candidate { a, b, channel: Channel::PolymerPolymer, length: 0.5 });
+            }
+        }
+        let events = x.window(0, &cands, &[Link { a: 0, b: 1, channel: Channel::PolymerPolymer, length: 1.2 }]);
+        assert_eq!(events[0].kind, EventKind::Forced);
+        for w in 1..200 {
+            let links: Vec<Link> = (0..6u32)
+                .filter(|&t| x.partners()[t as usize] != FREE && x.partners()[t as usize] > t)
+                .map(|t| Link { a: t, b: x.partners()[t as usize], channel: Channel::PolymerPolymer, length: 0.5 })
+                .collect();
+            x.window(w, &cands, &links);
+            for t in 0..6 {
+                let p = x.partners()[t];
+                if p != FREE {
+                    assert_eq!(x.partners()[p as usize], t as u32, "partners must be mutual");
+                }
+            }
+        }
+    }
+}
