@@ -1,6 +1,7 @@
 //! `biofilm`: the command line of the biofilm simulator.
 
 mod bench;
+mod run;
 
 use clap::{Parser, Subcommand};
 
@@ -16,11 +17,17 @@ struct Cli {
 enum Command {
     /// Time a reference workload (the same physics as ../shared/bench/lammps) and print JSON.
     Bench(bench::BenchArgs),
+    /// Run the biofilm model (built-in default without CONFIG) and write its output directory.
+    Run(run::RunArgs),
+    /// Print the full configuration with a comment on every key.
+    Config(run::ConfigArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Bench(args) => bench::run(&args),
+        Command::Run(args) => run::run(&args),
+        Command::Config(args) => run::config(&args),
     }
 }

@@ -1,6 +1,9 @@
 //! `biofilm-model`: the biofilm of `MODEL.md` on the DPD engine.
 //!
-//! [`config`] holds every parameter; [`kinetics`] the crosslink kinetic Monte Carlo.
+//! [`config`] holds every parameter, [`builder`] makes the system, [`kinetics`] is the crosslink
+//! kinetic Monte Carlo.
 
+pub mod biofilm;
+pub mod builder;
 pub mod config;
 pub mod kinetics;

@@ -1,0 +1,226 @@
+//! A running biofilm: the engine simulation plus the crosslink kinetics applied to its bonds
+//! every τ_G, and the model's observables.
+
+use crate::builder::{Built, Role, bond_types};
+use crate::config::Config;
+use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, FREE, Link};
+use biofilm_engine::{EngineError, Settings, Simulation};
+use serde::Serialize;
+
+/// The model's observables at one moment.
+#[derive(Clone, Debug, Serialize)]
+pub struct Observables {
+    /// Step.
+    pub step: u64,
+    /// Time (τ0).
+    pub time: f64,
+    /// Kinetic temperature (kBT).
+    pub temperature: f64,
+    /// Pressure.
+    pub pressure: f64,
+    /// DPD conservative energy per bead.
+    pub e_pair: f64,
+    /// Backbone bond energy per bead.
+    pub e_backbone: f64,
+    /// Crosslink bond energy per bead.
+    pub e_crosslink: f64,
+    /// Polymer–polymer crosslinks.
+    pub n_pp: usize,
+    /// Polymer–bacterium crosslinks.
+    pub n_pb: usize,
+    /// x = N_pp / (N_pp + N_pb) (0 without crosslinks).
+    pub x: f64,
+    /// y = N_pb / (N_pp + N_pb) (0 without crosslinks).
+    pub y: f64,
+    /// Mean radius of gyration of the chains (unwrapped positions).
+    pub rg: f64,
+    /// Bacteria holding at least one crosslink.
+    pub anchored_bacteria: usize,
+}
+
+/// The simulation and its crosslinks.
+pub struct Biofilm {
+    /// The engine simulation.
+    pub sim: Simulation,
+    /// The configuration it was built from.
+    pub config: Config,
+    roles: Vec<Role>,
+    kinetics: Crosslinker,
+    window: u64,
+    chains: Vec<Vec<u32>>,
+}
+
+impl Biofilm {
+    /// Starts the simulation of a built system.
+    pub fn new(config: &Config, built: Built) -> Result<Self, EngineError> {
+        let settings = Settings {
+            dt: config.run.dt,
+            skin: config.run.skin,
+            seed: config.run.seed,
+            threads: config.run.threads,
+            bonded_pairs_interact: config.interactions.bonded_pairs_interact,
+            ..Settings::default()
+        };
+        let n = built.system.particles.len();
+        let mut chains = vec![Vec::new(); config.polymers.chains];
+        for (t, r) in built.roles.iter().enumerate() {
+            if let Role::Polymer(c) = r {
+                chains[*c as usize].push(t as u32);
+            }
+        }
+        Ok(Self {
+            sim: Simulation::new(built.system, built.dpd, settings)?,
+            config: config.clone(),
+            roles: built.roles,
+            kinetics: Crosslinker::new(&config.crosslinks, n, config.run.seed),
+            window: 0,
+            chains,
+        })
+    }
+
+    /// Role of each tag.
+    pub fn roles(&self) -> &[Role] {
+        &self.roles
+    }
+
+    /// The kinetics (partners of every linker).
+    pub fn kinetics(&self) -> &Crosslinker {
+        &self.kinetics
+    }
+
+    /// Channel of a crosslink between `a` and `b`, if their roles allow one.
+    pub fn channel(&self, a: u32, b: u32) -> Option<Channel> {
+        match (self.roles[a as usize], self.roles[b as usize]) {
+            (Role::Polymer(c), Role::Polymer(d)) if c != d => Some(Channel::PolymerPolymer),
+            (Role::Polymer(_), Role::Sticky(_)) | (Role::Sticky(_), Role::Polymer(_)) => {
+                Some(Channel::PolymerBacterium)
+            }
+            _ => None,
+        }
+    }
+
+    fn distance(&self, a: u32, b: u32) -> f64 {
+        let p = &self.sim.system.particles;
+        let (i, j) = (p.index_of(a), p.index_of(b));
+        let d = self.sim.system.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    }
+
+    /// Eligible pairs (by type rules and distance r_min ≤ l ≤ r_max) from the neighbour list.
+    pub fn candidates(&self) -> Vec<Candidate> {
+        let p = &self.sim.system.particles;
+        let (r_min, r_max) = (self.config.crosslinks.r_min, self.config.crosslinks.r_max);
+        let mut out = Vec::new();
+        for (i, j) in self.sim.neighbour_list().pairs() {
+            let (a, b) = (p.tag[i], p.tag[j]);
+            if let Some(channel) = self.channel(a, b) {
+                let length = self.distance(a, b);
+                if (r_min..=r_max).contains(&length) {
+                    out.push(Candidate { a: a.min(b), b: a.max(b), channel, length });
+                }
+            }
+        }
+        // The pair list's order depends on the storage order; the kinetics must not.
+        out.sort_by_key(|c| (c.a, c.b));
+        out
+    }
+
+    /// The current crosslinks with their lengths, by increasing tag.
+    pub fn links(&self) -> Vec<Link> {
+        let partner = self.kinetics.partners();
+        (0..partner.len() as u32)
+            .filter(|&a| partner[a as usize] != FREE && partner[a as usize] > a)
+            .map(|a| {
+                let b = partner[a as usize];
+                Link {
+                    a,
+                    b,
+                    channel: self.channel(a, b).expect("crosslink between linkers"),
+                    length: self.distance(a, b),
+                }
+            })
+            .collect()
+    }
+
+    /// One kinetics update: runs the window and applies its events to the bonds.
+    pub fn update_crosslinks(&mut self) -> Vec<Event> {
+        let (cands, links) = (self.candidates(), self.links());
+        let events = self.kinetics.window(self.window, &cands, &links);
+        self.window += 1;
+        for e in &events {
+            let bonds = &mut self.sim.system.bonds;
+            match e.kind {
+                EventKind::Create => {
+                    let kind = match e.channel {
+                        Channel::PolymerPolymer => bond_types::CROSSLINK_PP,
+                        Channel::PolymerBacterium => bond_types::CROSSLINK_PB,
+                    };
+                    bonds.add(e.a, e.b, kind).expect("the kinetics only pairs free linkers");
+                }
+                EventKind::Break | EventKind::Forced => {
+                    bonds.remove(e.a, e.b).expect("a broken crosslink was a bond");
+                }
+            }
+        }
+        events
+    }
+
+    /// Number of (p–p, p–b) crosslinks.
+    pub fn counts(&self) -> (usize, usize) {
+        let (mut pp, mut pb) = (0, 0);
+        for l in self.links() {
+            match l.channel {
+                Channel::PolymerPolymer => pp += 1,
+                Channel::PolymerBacterium => pb += 1,
+            }
+        }
+        (pp, pb)
+    }
+
+    /// Mean radius of gyration of the chains, from unwrapped positions.
+    pub fn radius_of_gyration(&self) -> f64 {
+        let sys = &self.sim.system;
+        let p = &sys.particles;
+        let mut total = 0.0;
+        for chain in &self.chains {
+            let r: Vec<[f64; 3]> =
+                chain.iter().map(|&t| sys.bx.unwrap(p.pos[p.index_of(t)], p.image[p.index_of(t)])).collect();
+            let n = r.len() as f64;
+            let c: [f64; 3] = std::array::from_fn(|k| r.iter().map(|x| x[k]).sum::<f64>() / n);
+            total += (r.iter().map(|x| (0..3).map(|k| (x[k] - c[k]).powi(2)).sum::<f64>()).sum::<f64>() / n).sqrt();
+        }
+        if self.chains.is_empty() { 0.0 } else { total / self.chains.len() as f64 }
+    }
+
+    /// All observables now (the engine's virial and energies come from its last measured step).
+    pub fn observables(&self) -> Observables {
+        let th = self.sim.thermo();
+        let n = self.sim.system.particles.len() as f64;
+        let (n_pp, n_pb) = self.counts();
+        let total = (n_pp + n_pb) as f64;
+        let mut anchored = std::collections::BTreeSet::new();
+        for l in self.links() {
+            for t in [l.a, l.b] {
+                if let Role::Sticky(body) = self.roles[t as usize] {
+                    anchored.insert(body);
+                }
+            }
+        }
+        let eb = &th.energies.bonds;
+        Observables {
+            step: self.sim.step(),
+            time: self.sim.time(),
+            temperature: th.temperature,
+            pressure: th.pressure(),
+            e_pair: th.energies.pair / n,
+            e_backbone: eb.first().copied().unwrap_or(0.0) / n,
+            e_crosslink: eb.iter().skip(1).sum::<f64>() / n,
+            n_pp,
+            n_pb,
+            x: if total > 0.0 { n_pp as f64 / total } else { 0.0 },
+            y: if total > 0.0 { n_pb as f64 / total } else { 0.0 },
+            rg: self.radius_of_gyration(),
+            anchored_bacteria: anchored.len(),
+        }
+    }
+}
