@@ -76,6 +76,7 @@ struct Summary {
     build: builder::BuildReport,
     steps: u64,
     wall_s: f64,
+    kinetics_fraction_of_wall: f64,
     atom_steps_per_s: f64,
     plateau_window: String,
     steady_state: bool,
@@ -160,12 +161,16 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let start = Instant::now();
     let mut production: Vec<Observables> = Vec::new();
     let (mut created, mut broken, mut forced) = (0, 0, 0);
+    let mut kinetics_wall = 0.0;
     for k in 1..=n_eq + n_prod {
         let sample = k % every == 0;
         bio.sim.advance(sample)?;
         if k > n_eq && (k - n_eq) % n_g == 0 {
             let t0 = bio.sim.time();
-            for e in bio.update_crosslinks() {
+            let clock = Instant::now();
+            let events = bio.update_crosslinks();
+            kinetics_wall += clock.elapsed().as_secs_f64();
+            for e in events {
                 match e.kind {
                     biofilm_model::kinetics::EventKind::Create => created += 1,
                     biofilm_model::kinetics::EventKind::Break => broken += 1,
@@ -218,6 +223,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         build: report.clone(),
         steps: n_eq + n_prod,
         wall_s: wall,
+        kinetics_fraction_of_wall: kinetics_wall / wall,
         atom_steps_per_s: report.n_beads as f64 * (n_eq + n_prod) as f64 / wall,
         plateau_window: format!("second half of production, t > {:.1} τ0", half.first().map(|o| o.time).unwrap_or(0.0)),
         steady_state: pp_ok && pb_ok,

@@ -54,6 +54,10 @@ pub struct Placement {
     pub axis: [f64; 3],
 }
 
+/// Thickness of the shell layer kept free of solvent at the start (rc): half a bead spacing
+/// plus a margin.
+pub const SHELL_LAYER: f64 = 0.3;
+
 /// Counts and volume fractions of a built system.
 #[derive(Clone, Debug, Serialize)]
 pub struct BuildReport {
@@ -67,7 +71,7 @@ pub struct BuildReport {
     pub n_shell: usize,
     /// Sticky shell beads.
     pub n_sticky: usize,
-    /// Volume fraction inside the bacteria (the shells' interior, radius R).
+    /// Volume fraction of the bacteria (radius R plus the shell layer).
     pub bacteria_volume_fraction: f64,
     /// Number density of beads outside the bacteria.
     pub density_outside: f64,
@@ -263,15 +267,17 @@ pub fn build(config: &Config) -> Result<Built, BuildError> {
         }
     }
     // Solvent at density ρ in the volume outside the bacteria (the polymer beads count
-    // towards ρ); none inside a shell.
-    let v_in = PI * b.radius * b.radius * b.length + 4.0 / 3.0 * PI * b.radius.powi(3);
+    // towards ρ); none inside a shell, nor in the shell's own layer (within SHELL_LAYER of
+    // its surface), from where the overlap with the shell beads would push beads inside.
+    let rad = b.radius + SHELL_LAYER;
+    let v_in = PI * rad * rad * b.length + 4.0 / 3.0 * PI * rad.powi(3);
     let v_out = bx.volume() - bacteria.len() as f64 * v_in;
     let n_polymer = p.chains * p.length;
     let n_solvent = ((config.bx.density * v_out).round() as usize).saturating_sub(n_polymer);
     let mut placed = 0;
     while placed < n_solvent {
         let r = [rng.random::<f64>() * l, rng.random::<f64>() * l, rng.random::<f64>() * l];
-        if !inside(r, 0.0) {
+        if !inside(r, SHELL_LAYER) {
             sys.add_particle(r, types::SOLVENT)?;
             roles.push(Role::Inert);
             placed += 1;

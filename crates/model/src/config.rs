@@ -218,7 +218,9 @@ impl Default for Crosslinks {
             r_break: 1.0,
             scheme: Scheme::Ssa,
             events_per_window: 1,
-            attempt_frequency: 1.0,
+            // Ours: fast enough that the default system reaches a steady crosslink population
+            // within about 100 τ0 (at ν = 1 it still grew after 300 τ0).
+            attempt_frequency: 20.0,
         }
     }
 }
