@@ -156,6 +156,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     writeln!(series, "{CSV_HEADER}")?;
     let mut events_log = fs::File::create(out.join("events.csv"))?;
     writeln!(events_log, "time,kind,channel,a,b,length")?;
+    let mut trajectory = biofilm_engine::gsd::GsdWriter::create(
+        out.join("trajectory.gsd"),
+        concat!("biofilm ", env!("CARGO_PKG_VERSION")),
+    )?;
+    let frame_every = config.steps("run.trajectory_every", config.run.trajectory_every)?.max(1);
+    trajectory.write_frame(0, &bio.sim.system, &builder::bond_types::NAMES)?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(n_eq + n_prod) };
     bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?);
     let start = Instant::now();
@@ -187,6 +193,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
                     e.length
                 )?;
             }
+        }
+        if k % frame_every == 0 {
+            trajectory.write_frame(bio.sim.step(), &bio.sim.system, &builder::bond_types::NAMES)?;
         }
         if sample {
             let o = bio.observables();

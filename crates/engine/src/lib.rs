@@ -8,6 +8,7 @@
 pub mod bonds;
 pub mod dpd;
 pub mod error;
+pub mod gsd;
 pub mod neighbour;
 pub mod noise;
 pub mod particles;
