@@ -223,11 +223,23 @@ impl NeighbourList {
         top.exceeds(self.skin)
     }
 
-    /// Bins the (wrapped) positions into cells and returns the storage indices in cell order,
-    /// without building the pair lists. Used to re-sort particle storage for locality.
-    pub fn sort_order(&mut self, bx: &PeriodicBox, pos: &[[f64; 3]]) -> Vec<u32> {
+    /// Bins the (wrapped) positions into cells and returns the storage indices ordered by
+    /// (cell, tag), without building the pair lists. Used to re-sort particle storage for
+    /// locality; the order depends only on positions and tags, not on the storage order before,
+    /// so a run restored from a checkpoint re-sorts exactly as the original did.
+    pub fn sort_order(&mut self, bx: &PeriodicBox, pos: &[[f64; 3]], tag: &[u32]) -> Vec<u32> {
         self.bin(bx, pos);
-        self.cell_order.clone()
+        let mut order = self.cell_order.clone();
+        for c in 0..self.cell_start.len() - 1 {
+            let (a, b) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+            order[a..b].sort_unstable_by_key(|&i| tag[i as usize]);
+        }
+        order
+    }
+
+    /// Sets the build counter (when a run is restored from a checkpoint).
+    pub fn set_rebuilds(&mut self, n: u64) {
+        self.rebuilds = n;
     }
 
     fn bin(&mut self, bx: &PeriodicBox, pos: &[[f64; 3]]) {

@@ -138,7 +138,7 @@ fn symmetric_eigen(mut a: Mat3) -> (Vec3, Mat3) {
 }
 
 /// One rigid body.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RigidBody {
     /// Tags of the beads.
     pub members: Vec<u32>,

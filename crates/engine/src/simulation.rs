@@ -143,6 +143,27 @@ impl Simulation {
         Ok(sim)
     }
 
+    /// Continues a run from a checkpointed state: `system` holds the positions, velocities and
+    /// forces of step `step` exactly as they were (bodies included), `rebuilds` the neighbour-
+    /// list build count. Unlike [`Self::new_at`] the forces are not recomputed (they were
+    /// evaluated with half-step velocities that no longer exist); the list is rebuilt sorted, as
+    /// [`Self::resort_now`] did before the checkpoint was written.
+    pub fn restore(
+        system: System,
+        dpd: DpdForce,
+        settings: Settings,
+        step: u64,
+        rebuilds: u64,
+    ) -> Result<Self, EngineError> {
+        let mut sim = Self::new_at(system.clone(), dpd, settings, step)?;
+        // The beads' positions and velocities are part of the saved state (placing them from
+        // their bodies again would round differently for beads wrapped since).
+        sim.system = system;
+        sim.nl.set_rebuilds(rebuilds.saturating_sub(1));
+        sim.resort_now();
+        Ok(sim)
+    }
+
     /// Gives back the system, the pair force and the step count, e.g. to continue with other
     /// settings through [`Self::new_at`].
     pub fn into_parts(self) -> (System, DpdForce, u64) {
@@ -339,13 +360,26 @@ impl Simulation {
 
     /// Wraps positions, re-sorts storage now and then, and rebuilds the neighbour list.
     fn rebuild(&mut self) {
+        let every = self.settings.sort_every;
+        let sort = every > 0 && self.nl.rebuilds().is_multiple_of(every);
+        self.rebuild_with(sort);
+    }
+
+    /// Wraps, re-sorts storage by (cell, tag) and rebuilds the neighbour list now. After this
+    /// the run's future depends only on the particles' state (by tag), the bonds, the bodies,
+    /// the step and the rebuild count: this is what a checkpoint captures.
+    pub fn resort_now(&mut self) {
+        let pool = self.pool.clone();
+        pool.install(|| self.rebuild_with(true));
+    }
+
+    fn rebuild_with(&mut self, sort: bool) {
         let sys = &mut self.system;
         let bx = sys.bx;
         let p = &mut sys.particles;
         p.pos.par_iter_mut().zip(p.image.par_iter_mut()).with_min_len(4096).for_each(|(r, img)| bx.wrap(r, img));
-        let every = self.settings.sort_every;
-        if every > 0 && self.nl.rebuilds().is_multiple_of(every) {
-            let order = self.nl.sort_order(&bx, &p.pos);
+        if sort {
+            let order = self.nl.sort_order(&bx, &p.pos, &p.tag);
             p.permute(&order);
         }
         let p = &sys.particles;

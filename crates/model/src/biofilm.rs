@@ -78,6 +78,35 @@ impl Biofilm {
         })
     }
 
+    /// Continues from a checkpoint: `built` is the freshly built model of `config` (for the
+    /// roles and pair force), `state` the saved system, `step`/`rebuilds` the engine's counters,
+    /// `partners` and `window` the kinetics' state.
+    pub fn restore(
+        config: &Config,
+        built: Built,
+        state: biofilm_engine::System,
+        (step, rebuilds): (u64, u64),
+        partners: &[u32],
+        window: u64,
+    ) -> Result<Self, EngineError> {
+        let mut bio = Self::new(config, built)?;
+        let settings = bio.sim.settings().clone();
+        let dpd = bio.sim.dpd().clone();
+        bio.sim = Simulation::restore(state, dpd, settings, step, rebuilds)?;
+        for (a, &b) in partners.iter().enumerate() {
+            if b != FREE && (a as u32) < b {
+                bio.kinetics.set_partner(a as u32, b);
+            }
+        }
+        bio.window = window;
+        Ok(bio)
+    }
+
+    /// Index of the next kinetics window.
+    pub fn window(&self) -> u64 {
+        self.window
+    }
+
     /// Role of each tag.
     pub fn roles(&self) -> &[Role] {
         &self.roles

@@ -146,6 +146,8 @@ pub struct Run {
     pub thermo_every: f64,
     /// Interval of trajectory frames (τ0).
     pub trajectory_every: f64,
+    /// Interval of checkpoints for `biofilm run --resume` (τ0).
+    pub checkpoint_every: f64,
     /// Random seed of the whole run (structure, velocities, pair noise, kinetics).
     pub seed: u64,
     /// Worker threads (results are bit-identical for any number).
@@ -234,6 +236,7 @@ impl Default for Run {
             production: 300.0,
             thermo_every: 1.0,
             trajectory_every: 20.0,
+            checkpoint_every: 50.0,
             seed: 1,
             threads: 2,
         }
@@ -263,6 +266,7 @@ impl Config {
                 c.run.production = 2e5;
                 c.run.trajectory_every = 1000.0;
                 c.run.thermo_every = 10.0;
+                c.run.checkpoint_every = 1000.0;
                 Ok(c)
             }
             other => Err(invalid("preset", other, format!("one of {PRESETS:?}"))),
@@ -353,6 +357,7 @@ impl Config {
         non_negative("run.production", r.production)?;
         positive("run.thermo_every", r.thermo_every)?;
         positive("run.trajectory_every", r.trajectory_every)?;
+        positive("run.checkpoint_every", r.checkpoint_every)?;
         if r.threads == 0 {
             return Err(invalid("run.threads", 0, "at least 1"));
         }
@@ -361,6 +366,7 @@ impl Config {
         self.steps("run.production", r.production)?;
         self.steps("run.thermo_every", r.thermo_every)?;
         self.steps("run.trajectory_every", r.trajectory_every)?;
+        self.steps("run.checkpoint_every", r.checkpoint_every)?;
         // The bacteria must fit: their total volume below the box volume, and one bacterium
         // (with a bead's clearance) shorter than the box.
         let v_box = self.bx.length.powi(3);
@@ -501,6 +507,11 @@ impl Config {
                     ("production", self.run.production.into(), "production with crosslink kinetics (τ0)"),
                     ("thermo_every", self.run.thermo_every.into(), "interval of the CSV time series (τ0)"),
                     ("trajectory_every", self.run.trajectory_every.into(), "interval of trajectory frames (τ0)"),
+                    (
+                        "checkpoint_every",
+                        self.run.checkpoint_every.into(),
+                        "interval of checkpoints for `biofilm run --resume` (τ0)",
+                    ),
                     ("seed", toml::Value::Integer(self.run.seed as i64), "random seed of everything in the run"),
                     ("threads", (self.run.threads as i64).into(), "worker threads (results do not depend on it)"),
                 ],

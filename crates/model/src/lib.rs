@@ -7,3 +7,4 @@ pub mod biofilm;
 pub mod builder;
 pub mod config;
 pub mod kinetics;
+pub mod runner;

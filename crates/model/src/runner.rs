@@ -1,0 +1,366 @@
+//! A whole run: equilibration, production with crosslink kinetics, output files, checkpoints
+//! and resume.
+//!
+//! The output directory holds `config.toml`, `version.json`, `timeseries.csv`, `events.csv`,
+//! `trajectory.gsd`, `checkpoint.json` and, once finished, `summary.json`. A checkpoint records
+//! the exact state (every f64 round-trips) and the length of every output file at that moment;
+//! `resume` cuts the files back to those lengths and continues, so a killed and resumed run
+//! writes the same bytes as one that was never killed. Before each checkpoint the engine
+//! re-sorts and rebuilds its neighbour list, which makes its future depend on the saved state
+//! alone.
+
+use crate::biofilm::{Biofilm, Observables};
+use crate::builder::{self, BuildReport, bond_types};
+use crate::config::Config;
+use anyhow::{Context, Result, bail};
+use biofilm_engine::gsd::GsdWriter;
+use biofilm_engine::{Particles, RigidBody};
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+/// Writes `text` to `path` atomically (temporary file, then rename).
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
+/// One particle's saved state.
+#[derive(Serialize, Deserialize)]
+struct ParticleState {
+    pos: [f64; 3],
+    vel: [f64; 3],
+    force: [f64; 3],
+    image: [i32; 3],
+    kind: u16,
+    body: u32,
+}
+
+/// Everything needed to continue a run exactly.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    step: u64,
+    rebuilds: u64,
+    window: u64,
+    particles: Vec<ParticleState>,
+    bonds: Vec<(u32, u32, u16)>,
+    bodies: Vec<RigidBody>,
+    partners: Vec<u32>,
+    timeseries_bytes: u64,
+    events_bytes: u64,
+    trajectory_frames: u64,
+    kinetics_wall_s: f64,
+    wall_s: f64,
+}
+
+/// A plateau value with its standard error.
+#[derive(Clone, Debug, Serialize)]
+pub struct Plateau {
+    /// Mean.
+    pub mean: f64,
+    /// Standard error from block averages.
+    pub stderr: f64,
+}
+
+/// What `summary.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Program version.
+    pub version: &'static str,
+    /// Counts of the build.
+    pub build: BuildReport,
+    /// Steps run.
+    pub steps: u64,
+    /// Wall time over all sessions of the run (s).
+    pub wall_s: f64,
+    /// Share of the wall time spent in the crosslink kinetics.
+    pub kinetics_fraction_of_wall: f64,
+    /// Beads × steps / wall time.
+    pub atom_steps_per_s: f64,
+    /// Which samples the plateau values average.
+    pub plateau_window: String,
+    /// Whether a steady state was reached (see `steady_state_test`).
+    pub steady_state: bool,
+    /// How the steady state was judged, with the numbers.
+    pub steady_state_test: String,
+    /// Polymer–polymer crosslinks.
+    pub n_pp: Plateau,
+    /// Polymer–bacterium crosslinks.
+    pub n_pb: Plateau,
+    /// Fraction x = N_pp / (N_pp + N_pb).
+    pub x: Plateau,
+    /// Fraction y = N_pb / (N_pp + N_pb).
+    pub y: Plateau,
+    /// Mean chain radius of gyration.
+    pub rg: Plateau,
+    /// Bacteria with at least one crosslink.
+    pub anchored_bacteria: Plateau,
+    /// Kinetic temperature.
+    pub temperature: Plateau,
+    /// Crosslinks created.
+    pub events_created: usize,
+    /// Crosslinks broken by the kinetics.
+    pub events_broken: usize,
+    /// Crosslinks broken for exceeding R_max.
+    pub events_forced: usize,
+}
+
+/// Columns of `timeseries.csv`.
+pub const CSV_HEADER: &str =
+    "step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,anchored_bacteria";
+
+fn csv_row(o: &Observables) -> String {
+    format!(
+        "{},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{:.6},{:.6},{:.6},{}",
+        o.step,
+        o.time,
+        o.temperature,
+        o.pressure,
+        o.e_pair,
+        o.e_backbone,
+        o.e_crosslink,
+        o.n_pp,
+        o.n_pb,
+        o.x,
+        o.y,
+        o.rg,
+        o.anchored_bacteria
+    )
+}
+
+fn block_stats(x: &[f64], blocks: usize) -> (f64, f64) {
+    let len = x.len() / blocks;
+    if len == 0 {
+        return (x.iter().sum::<f64>() / x.len().max(1) as f64, f64::NAN);
+    }
+    let b: Vec<f64> = (0..blocks).map(|k| x[k * len..(k + 1) * len].iter().sum::<f64>() / len as f64).collect();
+    let m = b.iter().sum::<f64>() / blocks as f64;
+    let v = b.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (blocks - 1) as f64;
+    (m, (v / blocks as f64).sqrt())
+}
+
+fn open_truncated(path: &Path, len: u64) -> Result<File> {
+    let f =
+        OpenOptions::new().read(true).write(true).open(path).with_context(|| format!("opening {}", path.display()))?;
+    f.set_len(len)?;
+    let mut f = f;
+    use std::io::Seek;
+    f.seek(std::io::SeekFrom::End(0))?;
+    Ok(f)
+}
+
+/// Progress callback: (steps done, steps in total, latest sample if any).
+pub type Progress<'a> = &'a mut dyn FnMut(u64, u64, Option<&Observables>);
+
+/// Runs (or, with `resume`, continues) the run of `config` in `out`. `stop_after` ends the
+/// session after that many steps in total without writing a summary, as a kill would.
+pub fn run(
+    config: &Config,
+    out: &Path,
+    resume: bool,
+    stop_after: Option<u64>,
+    progress: Progress,
+) -> Result<Option<Summary>> {
+    let n_eq = config.steps("run.equilibration", config.run.equilibration)?;
+    let n_prod = config.steps("run.production", config.run.production)?;
+    let total = n_eq + n_prod;
+    let every = config.steps("run.thermo_every", config.run.thermo_every)?.max(1);
+    let n_g = config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?.max(1);
+    let frame_every = config.steps("run.trajectory_every", config.run.trajectory_every)?.max(1);
+    let ckpt_every = config.steps("run.checkpoint_every", config.run.checkpoint_every)?.max(1);
+    let (paths, ckpt_path) =
+        ([out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")], out.join("checkpoint.json"));
+    let built = builder::build(config)?;
+    let report = built.report.clone();
+    let (mut bio, mut series, mut events_log, mut trajectory, mut kinetics_wall, mut wall_before) = if resume {
+        let text = fs::read_to_string(&ckpt_path).with_context(|| format!("reading {}", ckpt_path.display()))?;
+        let ck: Checkpoint = serde_json::from_str(&text).with_context(|| format!("parsing {}", ckpt_path.display()))?;
+        let mut state = built.system.clone();
+        let mut particles = Particles::default();
+        for p in &ck.particles {
+            let tag = particles.push(p.pos, p.kind);
+            let i = particles.index_of(tag);
+            particles.vel[i] = p.vel;
+            particles.force[i] = p.force;
+            particles.image[i] = p.image;
+            particles.body[i] = p.body;
+        }
+        state.particles = particles;
+        let mut bonds = biofilm_engine::Bonds::new(ck.particles.len());
+        for t in built.system.bonds.types() {
+            bonds.add_type("bond", t.k, t.l0)?;
+        }
+        for &(a, b, kind) in &ck.bonds {
+            bonds.add(a, b, kind)?;
+        }
+        state.bonds = bonds;
+        state.bodies = ck.bodies;
+        let bio = Biofilm::restore(config, built, state, (ck.step, ck.rebuilds), &ck.partners, ck.window)?;
+        let series = open_truncated(&paths[0], ck.timeseries_bytes)?;
+        let events = open_truncated(&paths[1], ck.events_bytes)?;
+        let gsd = GsdWriter::append_keeping(&paths[2], ck.trajectory_frames)?;
+        (bio, series, events, gsd, ck.kinetics_wall_s, ck.wall_s)
+    } else {
+        if out.join("summary.json").exists() || ckpt_path.exists() {
+            bail!("{} already holds a run; continue it with --resume or choose another --out", out.display());
+        }
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        write_atomic(&out.join("config.toml"), &config.documented_toml())?;
+        write_atomic(
+            &out.join("version.json"),
+            &serde_json::to_string_pretty(
+                &serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") }),
+            )?,
+        )?;
+        let bio = Biofilm::new(config, built)?;
+        let mut series = File::create(&paths[0])?;
+        writeln!(series, "{CSV_HEADER}")?;
+        let mut events = File::create(&paths[1])?;
+        writeln!(events, "time,kind,channel,a,b,length")?;
+        let mut gsd = GsdWriter::create(&paths[2], concat!("biofilm ", env!("CARGO_PKG_VERSION")))?;
+        gsd.write_frame(0, &bio.sim.system, &bond_types::NAMES)?;
+        (bio, series, events, gsd, 0.0, 0.0)
+    };
+    let start = Instant::now();
+    let first = bio.sim.step() + 1;
+    let last = stop_after.map_or(total, |s| s.min(total));
+    for k in first..=last {
+        let sample = k % every == 0;
+        bio.sim.advance(sample)?;
+        if k > n_eq && (k - n_eq) % n_g == 0 {
+            let t0 = bio.sim.time();
+            let clock = Instant::now();
+            let events = bio.update_crosslinks();
+            kinetics_wall += clock.elapsed().as_secs_f64();
+            for e in events {
+                writeln!(
+                    events_log,
+                    "{:.4},{:?},{},{},{},{:.4}",
+                    t0 + e.offset,
+                    e.kind,
+                    e.channel.name(),
+                    e.a,
+                    e.b,
+                    e.length
+                )?;
+            }
+        }
+        if k % frame_every == 0 {
+            trajectory.write_frame(k, &bio.sim.system, &bond_types::NAMES)?;
+        }
+        let o = if sample {
+            let o = bio.observables();
+            writeln!(series, "{}", csv_row(&o))?;
+            Some(o)
+        } else {
+            None
+        };
+        if k % ckpt_every == 0 && k < total {
+            series.flush()?;
+            events_log.flush()?;
+            series.sync_data()?;
+            events_log.sync_data()?;
+            bio.sim.resort_now();
+            let sys = &bio.sim.system;
+            let p = &sys.particles;
+            let ck = Checkpoint {
+                step: bio.sim.step(),
+                rebuilds: bio.sim.neighbour_list().rebuilds(),
+                window: bio.window(),
+                particles: (0..p.len() as u32)
+                    .map(|t| {
+                        let i = p.index_of(t);
+                        ParticleState {
+                            pos: p.pos[i],
+                            vel: p.vel[i],
+                            force: p.force[i],
+                            image: p.image[i],
+                            kind: p.kind[i],
+                            body: p.body[i],
+                        }
+                    })
+                    .collect(),
+                bonds: sys.bonds.list().iter().map(|b| (b.a, b.b, b.kind)).collect(),
+                bodies: sys.bodies.clone(),
+                partners: bio.kinetics().partners().to_vec(),
+                timeseries_bytes: series.metadata()?.len(),
+                events_bytes: events_log.metadata()?.len(),
+                trajectory_frames: trajectory.frames(),
+                kinetics_wall_s: kinetics_wall,
+                wall_s: wall_before + start.elapsed().as_secs_f64(),
+            };
+            write_atomic(&ckpt_path, &serde_json::to_string(&ck)?)?;
+        }
+        progress(k, total, o.as_ref());
+    }
+    series.flush()?;
+    events_log.flush()?;
+    if last < total {
+        return Ok(None);
+    }
+    wall_before += start.elapsed().as_secs_f64();
+    let summary = summarise(out, config, report, total, wall_before, kinetics_wall)?;
+    write_atomic(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
+    Ok(Some(summary))
+}
+
+/// Plateau values and the steady-state test from the files of a finished run.
+fn summarise(
+    out: &Path,
+    config: &Config,
+    build: BuildReport,
+    steps: u64,
+    wall: f64,
+    kinetics_wall: f64,
+) -> Result<Summary> {
+    let text = fs::read_to_string(out.join("timeseries.csv"))?;
+    let rows: Vec<Vec<f64>> =
+        text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
+    let production: Vec<&Vec<f64>> = rows.iter().filter(|r| r[1] > config.run.equilibration + 1e-9).collect();
+    if production.len() < 20 {
+        bail!("only {} production samples: lengthen run.production or shorten run.thermo_every", production.len());
+    }
+    let half = &production[production.len() / 2..];
+    let column = |c: usize| half.iter().map(|r| r[c]).collect::<Vec<f64>>();
+    let plateau = |c: usize| {
+        let (mean, stderr) = block_stats(&column(c), 10);
+        Plateau { mean, stderr }
+    };
+    let quarters = |c: usize| {
+        let v = column(c);
+        let (a, b) = v.split_at(v.len() / 2);
+        let ((ma, ea), (mb, eb)) = (block_stats(a, 5), block_stats(b, 5));
+        ((ma - mb).abs() <= 3.0 * (ea * ea + eb * eb).sqrt(), format!("{ma:.1} ± {ea:.1} vs {mb:.1} ± {eb:.1}"))
+    };
+    let ((pp_ok, pp), (pb_ok, pb)) = (quarters(7), quarters(8));
+    let events = fs::read_to_string(out.join("events.csv"))?;
+    let count = |kind: &str| events.lines().filter(|l| l.split(',').nth(1) == Some(kind)).count();
+    Ok(Summary {
+        version: env!("CARGO_PKG_VERSION"),
+        atom_steps_per_s: build.n_beads as f64 * steps as f64 / wall,
+        build,
+        steps,
+        wall_s: wall,
+        kinetics_fraction_of_wall: kinetics_wall / wall,
+        plateau_window: format!("second half of production, t ≥ {:.1} τ0", half[0][1]),
+        steady_state: pp_ok && pb_ok,
+        steady_state_test: format!(
+            "third vs fourth quarter of production: N_pp {pp}, N_pb {pb} (agree within 3σ: {})",
+            pp_ok && pb_ok
+        ),
+        n_pp: plateau(7),
+        n_pb: plateau(8),
+        x: plateau(9),
+        y: plateau(10),
+        rg: plateau(11),
+        anchored_bacteria: plateau(12),
+        temperature: plateau(2),
+        events_created: count("Create"),
+        events_broken: count("Break"),
+        events_forced: count("Forced"),
+    })
+}
