@@ -20,6 +20,9 @@ pub enum Workload {
     Solvent,
     /// Solvent with 10 % of the beads in chains of 100.
     Polymer,
+    /// The default biofilm (`biofilm config`) with crosslink kinetics every τ_G; `--box`
+    /// sets its box edge, the bacteria and chains keep the default counts.
+    Biofilm,
 }
 
 /// Arguments of `biofilm bench`.
@@ -70,6 +73,8 @@ struct BenchResult {
     pressure: f64,
     samples: u64,
     peak_rss_bytes_per_bead: Option<f64>,
+    /// Share of the timed wall time spent in crosslink updates (biofilm workload only).
+    kinetics_fraction: Option<f64>,
     version: &'static str,
 }
 
@@ -80,6 +85,7 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
     let spec = match workload {
         Workload::Solvent => FluidSpec::solvent(box_l, seed),
         Workload::Polymer => FluidSpec::polymer(box_l, seed),
+        Workload::Biofilm => unreachable!("the biofilm workload is built by run_biofilm"),
     };
     let (sys, dpd) = spec.build()?;
     // in.polymer: special_bonds lj/coul 0 1 1 (bonded pairs feel no pair force).
@@ -95,8 +101,76 @@ fn peak_rss_bytes() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
+/// Times the default biofilm: MD plus a kinetics update every τ_G.
+fn run_biofilm(args: &BenchArgs) -> Result<()> {
+    use biofilm_model::biofilm::Biofilm;
+    use biofilm_model::config::Config;
+    let mut config = Config::default();
+    config.bx.length = args.box_l;
+    config.run.seed = args.seed;
+    config.run.threads = args.threads;
+    config.run.skin = args.skin;
+    config.validate()?;
+    let mut bio = Biofilm::new(&config, biofilm_model::builder::build(&config)?)?;
+    let n_g = config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?;
+    let every = args.sample_every.max(1);
+    let step = |bio: &mut Biofilm, k: u64, measure: bool, kinetics: &mut f64| -> Result<()> {
+        bio.sim.advance(measure)?;
+        if k % n_g == 0 {
+            let clock = Instant::now();
+            bio.update_crosslinks();
+            *kinetics += clock.elapsed().as_secs_f64();
+        }
+        Ok(())
+    };
+    let mut kinetics = 0.0;
+    for k in 1..=args.warmup {
+        step(&mut bio, k, false, &mut kinetics)?;
+    }
+    let rebuilds0 = bio.sim.neighbour_list().rebuilds();
+    let (mut t_sum, mut p_sum, mut samples) = (0.0, 0.0, 0u64);
+    kinetics = 0.0;
+    let start = Instant::now();
+    for k in args.warmup + 1..=args.warmup + args.steps {
+        let measure = k % every == 0;
+        step(&mut bio, k, measure, &mut kinetics)?;
+        if measure {
+            let th = bio.sim.thermo();
+            t_sum += th.temperature;
+            p_sum += th.pressure();
+            samples += 1;
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let n = bio.sim.system.particles.len();
+    let rebuilds = bio.sim.neighbour_list().rebuilds() - rebuilds0;
+    let result = BenchResult {
+        workload: args.workload,
+        n_beads: n,
+        box_l: args.box_l,
+        steps: args.steps,
+        threads: args.threads,
+        wall_s: wall,
+        atom_steps_per_s: n as f64 * args.steps as f64 / wall,
+        neighbour_rebuilds: rebuilds,
+        steps_per_rebuild: args.steps as f64 / rebuilds.max(1) as f64,
+        pairs_per_bead: bio.sim.neighbour_list().pair_count() as f64 / n as f64,
+        temperature: t_sum / samples.max(1) as f64,
+        pressure: p_sum / samples.max(1) as f64,
+        samples,
+        peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
+        kinetics_fraction: Some(kinetics / wall),
+        version: env!("CARGO_PKG_VERSION"),
+    };
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    Ok(())
+}
+
 /// Runs the benchmark and prints one JSON object.
 pub fn run(args: &BenchArgs) -> Result<()> {
+    if let Workload::Biofilm = args.workload {
+        return run_biofilm(args);
+    }
     let mut sim = build(args).context("building the workload")?;
     sim.run(args.warmup)?;
     let rebuilds0 = sim.neighbour_list().rebuilds();
@@ -131,6 +205,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         pressure: p_sum / samples.max(1) as f64,
         samples,
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
+        kinetics_fraction: None,
         version: env!("CARGO_PKG_VERSION"),
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
