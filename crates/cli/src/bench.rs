@@ -116,7 +116,7 @@ fn run_biofilm(args: &BenchArgs) -> Result<()> {
     let every = args.sample_every.max(1);
     let step = |bio: &mut Biofilm, k: u64, measure: bool, kinetics: &mut f64| -> Result<()> {
         bio.sim.advance(measure)?;
-        if k % n_g == 0 {
+        if k.is_multiple_of(n_g) {
             let clock = Instant::now();
             bio.update_crosslinks();
             *kinetics += clock.elapsed().as_secs_f64();
