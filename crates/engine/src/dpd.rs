@@ -157,8 +157,8 @@ impl DpdForce {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
             (false, true) => unsafe { self.slab_kernel_avx2::<false>(nl, slab, inp, &shared) },
-            (true, _) => self.slab_kernel::<true>(nl, slab, inp, &shared),
-            (false, _) => self.slab_kernel::<false>(nl, slab, inp, &shared),
+            (true, _) => self.slab_kernel::<true, false>(nl, slab, inp, &shared),
+            (false, _) => self.slab_kernel::<false, false>(nl, slab, inp, &shared),
         });
         let mut total = PairTally::default();
         for t in &tallies {
@@ -178,14 +178,14 @@ impl DpdForce {
         inp: &PairInputs,
         shared: &SharedForces,
     ) -> PairTally {
-        self.slab_kernel::<MEASURE>(nl, slab, inp, shared)
+        self.slab_kernel::<MEASURE, true>(nl, slab, inp, shared)
     }
 
     /// Forces of one slab's pairs, in three passes per particle i: (1) keep the neighbours
     /// within the cutoff (branch-free compaction) and gather what the force needs, (2) draw
     /// their noise `LANES` pairs at a time, (3) evaluate and scatter the forces.
     #[inline(always)]
-    fn slab_kernel<const MEASURE: bool>(
+    fn slab_kernel<const MEASURE: bool, const AVX2: bool>(
         &self,
         nl: &NeighbourList,
         slab: &Slab,
@@ -255,6 +255,13 @@ impl DpdForce {
                 let lo: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
                 let hi: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
                 let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 {
+                    // SAFETY: AVX2 is only requested by the AVX2 entry point, which the
+                    // dispatcher calls after detecting the feature.
+                    unsafe { crate::noise::pair_noise_lanes_avx2(inp.seed, inp.step, lo, hi, out) };
+                    continue;
+                }
                 pair_noise_lanes(inp.seed, inp.step, lo, hi, out);
             }
             // Pass 3: force magnitudes over r, (fc, fd, fr)/r.

@@ -293,6 +293,7 @@ impl NeighbourList {
         let layer_cells = nx * ny;
         let exact_shifts = nx > 2 * X_SUBDIVISION && ny >= 3 && nz >= 3;
         let (wx, wy, wz) = (lx / nx as f64, ly / ny as f64, lz / nz as f64);
+        let inv_wx = 1.0 / wx;
         let y_rows: Vec<Vec<(usize, f64)>> = (0..ny)
             .map(|y| match ny {
                 1 => vec![(0, 0.0)],
@@ -350,10 +351,11 @@ impl NeighbourList {
                                         // The x window [x_i − rx, x_i + rx] as cells, possibly
                                         // wrapping around the box (at most X_SUBDIVISION away);
                                         // floor() of numbers above −nx without a libm call.
-                                        let rx = open2.sqrt();
+                                        // (A hair wider than exact, so rounding never drops a partner.)
+                                        let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
                                         let n = nx as isize;
-                                        let lo = ((pi[0] - rx) / wx + nx as f64) as isize - n;
-                                        let hi = ((pi[0] + rx) / wx + nx as f64) as isize - n;
+                                        let lo = ((pi[0] - rx) * inv_wx + nx as f64) as isize - n;
+                                        let hi = ((pi[0] + rx) * inv_wx + nx as f64) as isize - n;
                                         let lo = lo.max(x as isize - X_SUBDIVISION as isize);
                                         let hi = hi.min((x + X_SUBDIVISION) as isize);
                                         let q = [pi[0], pi[1] - sy, pi[2] - sz];
