@@ -85,7 +85,7 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
     let spec = match workload {
         Workload::Solvent => FluidSpec::solvent(box_l, seed),
         Workload::Polymer => FluidSpec::polymer(box_l, seed),
-        Workload::Biofilm => unreachable!("the biofilm workload is built by run_biofilm"),
+        Workload::Biofilm => anyhow::bail!("the biofilm workload is built by build_biofilm"),
     };
     let (sys, dpd) = spec.build()?;
     // in.polymer: special_bonds lj/coul 0 1 1 (bonded pairs feel no pair force).
@@ -101,9 +101,54 @@ fn peak_rss_bytes() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
-/// Times the default biofilm: MD plus a kinetics update every τ_G.
-fn run_biofilm(args: &BenchArgs) -> Result<()> {
-    use biofilm_model::biofilm::Biofilm;
+/// What the timed part of a benchmark drives: the engine alone, or the biofilm with its kinetics.
+trait Stepper {
+    /// Advances step number `k` (counted from the start of the warm-up).
+    fn step(&mut self, k: u64, measure: bool) -> Result<()>;
+    /// The simulation, for its observables and counters.
+    fn sim(&self) -> &Simulation;
+    /// Seconds spent in crosslink updates so far, for workloads that have them.
+    fn kinetics_s(&self) -> Option<f64> {
+        None
+    }
+}
+
+impl Stepper for Simulation {
+    fn step(&mut self, _: u64, measure: bool) -> Result<()> {
+        Ok(self.advance(measure)?)
+    }
+    fn sim(&self) -> &Simulation {
+        self
+    }
+}
+
+/// The default biofilm with a kinetics update every `n_g` steps, timing the updates.
+struct BiofilmStepper {
+    bio: biofilm_model::biofilm::Biofilm,
+    n_g: u64,
+    kinetics_s: f64,
+}
+
+impl Stepper for BiofilmStepper {
+    fn step(&mut self, k: u64, measure: bool) -> Result<()> {
+        self.bio.sim.advance(measure)?;
+        if k.is_multiple_of(self.n_g) {
+            let clock = Instant::now();
+            self.bio.update_crosslinks();
+            self.kinetics_s += clock.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+    fn sim(&self) -> &Simulation {
+        &self.bio.sim
+    }
+    fn kinetics_s(&self) -> Option<f64> {
+        Some(self.kinetics_s)
+    }
+}
+
+/// The default biofilm (`biofilm config`) with its box edge, seed, threads and skin from `args`.
+fn build_biofilm(args: &BenchArgs) -> Result<BiofilmStepper> {
     use biofilm_model::config::Config;
     let mut config = Config::default();
     config.bx.length = args.box_l;
@@ -111,83 +156,32 @@ fn run_biofilm(args: &BenchArgs) -> Result<()> {
     config.run.threads = args.threads;
     config.run.skin = args.skin;
     config.validate()?;
-    let mut bio = Biofilm::new(&config, biofilm_model::builder::build(&config)?)?;
-    let n_g = config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?;
-    let every = args.sample_every.max(1);
-    let step = |bio: &mut Biofilm, k: u64, measure: bool, kinetics: &mut f64| -> Result<()> {
-        bio.sim.advance(measure)?;
-        if k.is_multiple_of(n_g) {
-            let clock = Instant::now();
-            bio.update_crosslinks();
-            *kinetics += clock.elapsed().as_secs_f64();
-        }
-        Ok(())
-    };
-    let mut kinetics = 0.0;
-    for k in 1..=args.warmup {
-        step(&mut bio, k, false, &mut kinetics)?;
-    }
-    let rebuilds0 = bio.sim.neighbour_list().rebuilds();
-    let (mut t_sum, mut p_sum, mut samples) = (0.0, 0.0, 0u64);
-    kinetics = 0.0;
-    let start = Instant::now();
-    for k in args.warmup + 1..=args.warmup + args.steps {
-        let measure = k % every == 0;
-        step(&mut bio, k, measure, &mut kinetics)?;
-        if measure {
-            let th = bio.sim.thermo();
-            t_sum += th.temperature;
-            p_sum += th.pressure();
-            samples += 1;
-        }
-    }
-    let wall = start.elapsed().as_secs_f64();
-    let n = bio.sim.system.particles.len();
-    let rebuilds = bio.sim.neighbour_list().rebuilds() - rebuilds0;
-    let result = BenchResult {
-        workload: args.workload,
-        n_beads: n,
-        box_l: args.box_l,
-        steps: args.steps,
-        threads: args.threads,
-        wall_s: wall,
-        atom_steps_per_s: n as f64 * args.steps as f64 / wall,
-        neighbour_rebuilds: rebuilds,
-        steps_per_rebuild: args.steps as f64 / rebuilds.max(1) as f64,
-        pairs_per_bead: bio.sim.neighbour_list().pair_count() as f64 / n as f64,
-        temperature: t_sum / samples.max(1) as f64,
-        pressure: p_sum / samples.max(1) as f64,
-        samples,
-        peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
-        kinetics_fraction: Some(kinetics / wall),
-        version: env!("CARGO_PKG_VERSION"),
-    };
-    println!("{}", serde_json::to_string_pretty(&result)?);
-    Ok(())
+    let bio = biofilm_model::biofilm::Biofilm::new(&config, biofilm_model::builder::build(&config)?)?;
+    Ok(BiofilmStepper { bio, n_g: config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?, kinetics_s: 0.0 })
 }
 
-/// Runs the benchmark and prints one JSON object.
-pub fn run(args: &BenchArgs) -> Result<()> {
-    if let Workload::Biofilm = args.workload {
-        return run_biofilm(args);
+/// Warm-up, then the timed steps with samples every `sample_every`; prints the JSON result.
+fn time_and_report(args: &BenchArgs, stepper: &mut dyn Stepper) -> Result<()> {
+    for k in 1..=args.warmup {
+        stepper.step(k, false)?;
     }
-    let mut sim = build(args).context("building the workload")?;
-    sim.run(args.warmup)?;
-    let rebuilds0 = sim.neighbour_list().rebuilds();
+    let rebuilds0 = stepper.sim().neighbour_list().rebuilds();
+    let kinetics0 = stepper.kinetics_s();
     let every = args.sample_every.max(1);
     let (mut t_sum, mut p_sum, mut samples) = (0.0, 0.0, 0u64);
     let start = Instant::now();
-    for k in 1..=args.steps {
-        let measure = k % every == 0;
-        sim.advance(measure)?;
+    for k in args.warmup + 1..=args.warmup + args.steps {
+        let measure = k.is_multiple_of(every);
+        stepper.step(k, measure)?;
         if measure {
-            let th = sim.thermo();
+            let th = stepper.sim().thermo();
             t_sum += th.temperature;
             p_sum += th.pressure();
             samples += 1;
         }
     }
     let wall = start.elapsed().as_secs_f64();
+    let sim = stepper.sim();
     let n = sim.system.particles.len();
     let rebuilds = sim.neighbour_list().rebuilds() - rebuilds0;
     let result = BenchResult {
@@ -205,9 +199,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         pressure: p_sum / samples.max(1) as f64,
         samples,
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
-        kinetics_fraction: None,
+        kinetics_fraction: stepper.kinetics_s().zip(kinetics0).map(|(k, k0)| (k - k0) / wall),
         version: env!("CARGO_PKG_VERSION"),
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(())
+}
+
+/// Runs the benchmark and prints one JSON object.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    match args.workload {
+        Workload::Biofilm => time_and_report(args, &mut build_biofilm(args).context("building the biofilm")?),
+        _ => time_and_report(args, &mut build(args).context("building the workload")?),
+    }
 }
