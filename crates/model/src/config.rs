@@ -233,7 +233,9 @@ impl Default for Run {
             dt: 0.01,
             skin: 0.3,
             equilibration: 20.0,
-            production: 300.0,
+            // Long enough that the second half of production is a plateau for both channels
+            // (at 300 τ0 N_pp was still creeping up through the third quarter).
+            production: 600.0,
             thermo_every: 1.0,
             trajectory_every: 20.0,
             checkpoint_every: 50.0,
