@@ -69,11 +69,23 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
     bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?);
-    let mut progress = |k: u64, total: u64, o: Option<&biofilm_model::biofilm::Observables>| {
-        bar.set_length(total);
-        bar.set_position(k);
-        if let Some(o) = o {
-            bar.set_message(format!("N_pp {} N_pb {} T {:.3}", o.n_pp, o.n_pb, o.temperature));
+    let mut progress = |report: runner::Report| match report {
+        runner::Report::Built(r) => eprintln!(
+            "built {} beads: {} solvent, {} polymer, {} shell ({} sticky); bacteria fill {:.1} % of the box, density outside {:.3}",
+            r.n_beads,
+            r.n_solvent,
+            r.n_polymer,
+            r.n_shell,
+            r.n_sticky,
+            100.0 * r.bacteria_volume_fraction,
+            r.density_outside
+        ),
+        runner::Report::Step(k, total, o) => {
+            bar.set_length(total);
+            bar.set_position(k);
+            if let Some(o) = o {
+                bar.set_message(format!("N_pp {} N_pb {} T {:.3}", o.n_pp, o.n_pb, o.temperature));
+            }
         }
     };
     let summary = runner::run(&config, &out, resume, args.stop_after, &mut progress)?;

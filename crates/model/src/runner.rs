@@ -153,8 +153,16 @@ fn open_truncated(path: &Path, len: u64) -> Result<File> {
     Ok(f)
 }
 
-/// Progress callback: (steps done, steps in total, latest sample if any).
-pub type Progress<'a> = &'a mut dyn FnMut(u64, u64, Option<&Observables>);
+/// What a run tells its caller while it goes.
+pub enum Report<'a> {
+    /// The system was built (or rebuilt for a resume): its counts.
+    Built(&'a BuildReport),
+    /// Steps done, steps in total, and the sample of this step if one was taken.
+    Step(u64, u64, Option<&'a Observables>),
+}
+
+/// Progress callback.
+pub type Progress<'a> = &'a mut dyn FnMut(Report);
 
 /// Runs (or, with `resume`, continues) the run of `config` in `out`. `stop_after` ends the
 /// session after that many steps in total without writing a summary, as a kill would.
@@ -176,6 +184,7 @@ pub fn run(
         ([out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")], out.join("checkpoint.json"));
     let built = builder::build(config)?;
     let report = built.report.clone();
+    progress(Report::Built(&report));
     let (mut bio, mut series, mut events_log, mut trajectory, mut kinetics_wall, mut wall_before) = if resume {
         let text = fs::read_to_string(&ckpt_path).with_context(|| format!("reading {}", ckpt_path.display()))?;
         let ck: Checkpoint = serde_json::from_str(&text).with_context(|| format!("parsing {}", ckpt_path.display()))?;
@@ -295,7 +304,7 @@ pub fn run(
             };
             write_atomic(&ckpt_path, &serde_json::to_string(&ck)?)?;
         }
-        progress(k, total, o.as_ref());
+        progress(Report::Step(k, total, o.as_ref()));
     }
     series.flush()?;
     events_log.flush()?;

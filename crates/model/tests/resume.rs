@@ -44,7 +44,7 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     let (a, b) = (dir.join("a"), dir.join("b"));
     let _ = std::fs::remove_dir_all(&dir);
     let c = config();
-    let mut quiet = |_: u64, _: u64, _: Option<&biofilm_model::biofilm::Observables>| {};
+    let mut quiet = |_: runner::Report| {};
     let full = runner::run(&c, &a, false, None, &mut quiet).unwrap().expect("finished");
     // Killed 3.37 τ0 after the checkpoint at t = 8 τ0: output beyond the checkpoint exists.
     assert!(runner::run(&c, &b, false, Some(1137), &mut quiet).unwrap().is_none());
