@@ -208,21 +208,6 @@ impl NeighbourList {
         self.slabs.iter().map(|s| s.neighbours.len()).sum()
     }
 
-    /// Whether the list may have missed a pair: the particle count changed, or the two largest
-    /// displacements since the last build add up to more than the skin.
-    pub fn needs_rebuild(&self, pos: &[[f64; 3]]) -> bool {
-        if pos.len() != self.pos_at_build.len() {
-            return true;
-        }
-        let top = pos
-            .par_iter()
-            .zip(self.pos_at_build.par_iter())
-            .with_min_len(4096)
-            .fold(Top2::default, |t, (p, q)| t.with([p[0] - q[0], p[1] - q[1], p[2] - q[2]]))
-            .reduce(Top2::default, Top2::merge);
-        top.exceeds(self.skin)
-    }
-
     /// Bins the (wrapped) positions into cells and returns the storage indices ordered by
     /// (cell, tag), without building the pair lists. Used to re-sort particle storage for
     /// locality; the order depends only on positions and tags, not on the storage order before,
@@ -437,15 +422,6 @@ impl NeighbourList {
             out.push(if s % 2 == 0 { e.next() } else { o.next() }.expect("slab result"));
         }
         out
-    }
-
-    /// Approximate heap bytes held by the list.
-    pub fn heap_bytes(&self) -> usize {
-        let slabs: usize = self.slabs.iter().map(|s| 4 * (s.offsets.capacity() + s.neighbours.capacity())).sum();
-        slabs
-            + 4 * (self.cell_start.capacity() + self.cell_order.capacity() + self.cell_of.capacity())
-            + 24 * self.pos_at_build.capacity()
-            + 8 * self.binned.iter().map(Vec::capacity).sum::<usize>()
     }
 }
 

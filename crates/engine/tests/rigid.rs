@@ -148,11 +148,22 @@ fn bodies_thermalise_in_a_dpd_bath() {
     let (tt, et) = common::block_mean_err(&t_trans, 20);
     let (tr, er) = common::block_mean_err(&t_rot, 20);
     let (ts, _) = common::block_mean_err(&t_solvent, 20);
-    // Velocity-Verlet DPD heats the light, fast solvent by O(dt); the heavy bodies relax far
-    // more slowly, so their discretisation bias is smaller than the solvent's. Allowed: four
-    // standard errors plus the solvent's own bias.
+    // The total momentum is conserved (zero), which takes 3 of the system's degrees of freedom:
+    // at fixed total momentum a body of mass M out of a total M_tot has ⟨M V²⟩ = 3 kBT (1 − M/M_tot)
+    // (here 1 − 30/2997 ≈ 0.990). Rotation is not constrained (periodic boxes do not conserve
+    // angular momentum). Velocity-Verlet DPD heats the light, fast solvent by O(dt); the heavy
+    // bodies relax far more slowly, so their discretisation bias is smaller than the solvent's.
+    // Allowed: four standard errors plus the solvent's own bias.
+    let sys = &sim.system;
+    let m_tot: f64 = (0..sys.particles.len()).map(|i| sys.mass_of(i)).sum();
+    let expected_trans = 1.0 - sys.bodies[0].mass / m_tot;
     let bias = (ts - 1.0).abs();
-    eprintln!("T_trans = {tt:.4} ± {et:.4}, T_rot = {tr:.4} ± {er:.4}, solvent T = {ts:.4}");
-    assert!((tt - 1.0).abs() < 4.0 * et + bias, "translational T {tt} ± {et} (solvent {ts})");
+    eprintln!(
+        "T_trans = {tt:.4} ± {et:.4} (expected {expected_trans:.4}), T_rot = {tr:.4} ± {er:.4}, solvent T = {ts:.4}"
+    );
+    assert!(
+        (tt - expected_trans).abs() < 4.0 * et + bias,
+        "translational T {tt} ± {et}, expected {expected_trans} (solvent {ts})"
+    );
     assert!((tr - 1.0).abs() < 4.0 * er + bias, "rotational T {tr} ± {er} (solvent {ts})");
 }
