@@ -5,6 +5,8 @@
 //! [`DpdForce`] and the bond table are the forces; a [`Simulation`] owns the neighbour list
 //! and integrates. Units: lengths in rc, energies in kBT, times in τ0, masses in m.
 
+#![warn(missing_docs)]
+
 pub mod bonds;
 pub mod dpd;
 pub mod error;

@@ -3,6 +3,8 @@
 //! [`config`] holds every parameter, [`builder`] makes the system, [`kinetics`] is the crosslink
 //! kinetic Monte Carlo.
 
+#![warn(missing_docs)]
+
 pub mod biofilm;
 pub mod builder;
 pub mod config;
