@@ -90,6 +90,20 @@ impl Simulation {
     /// As [`Self::new`], continuing from step `step` (the pair noise is keyed on the step, so a
     /// run split into phases must carry its step count across them).
     pub fn new_at(system: System, dpd: DpdForce, settings: Settings, step: u64) -> Result<Self, EngineError> {
+        let mut sim = Self::assemble(system, dpd, settings, step)?;
+        let pool = sim.pool.clone();
+        pool.install(|| {
+            for b in &sim.system.bodies {
+                b.place_members(&sim.system.bx, &mut sim.system.particles);
+            }
+            sim.rebuild();
+            sim.compute_forces(true);
+        });
+        Ok(sim)
+    }
+
+    /// Checks the inputs and puts the simulation together, without touching the state.
+    fn assemble(system: System, dpd: DpdForce, settings: Settings, step: u64) -> Result<Self, EngineError> {
         settings.validate()?;
         if dpd.n_types() != system.types.len() {
             return Err(EngineError::invalid(
@@ -119,7 +133,7 @@ impl Simulation {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
         })?;
         let nl = NeighbourList::new(&system.bx, dpd.cutoff(), settings.skin);
-        let mut sim = Self {
+        Ok(Self {
             system,
             dpd,
             settings,
@@ -131,16 +145,7 @@ impl Simulation {
             may_exclude: Vec::new(),
             virials: Virials::default(),
             energies: Energies::default(),
-        };
-        let pool = sim.pool.clone();
-        pool.install(|| {
-            for b in &sim.system.bodies {
-                b.place_members(&sim.system.bx, &mut sim.system.particles);
-            }
-            sim.rebuild();
-            sim.compute_forces(true);
-        });
-        Ok(sim)
+        })
     }
 
     /// Continues a run from a checkpointed state: `system` holds the positions, velocities and
@@ -155,10 +160,9 @@ impl Simulation {
         step: u64,
         rebuilds: u64,
     ) -> Result<Self, EngineError> {
-        let mut sim = Self::new_at(system.clone(), dpd, settings, step)?;
         // The beads' positions and velocities are part of the saved state (placing them from
         // their bodies again would round differently for beads wrapped since).
-        sim.system = system;
+        let mut sim = Self::assemble(system, dpd, settings, step)?;
         sim.nl.set_rebuilds(rebuilds.saturating_sub(1));
         sim.resort_now();
         Ok(sim)

@@ -38,6 +38,18 @@ pub struct Observables {
     pub anchored_bacteria: usize,
 }
 
+/// The engine settings a configuration asks for.
+fn engine_settings(config: &Config) -> Settings {
+    Settings {
+        dt: config.run.dt,
+        skin: config.run.skin,
+        seed: config.run.seed,
+        threads: config.run.threads,
+        bonded_pairs_interact: config.interactions.bonded_pairs_interact,
+        ..Settings::default()
+    }
+}
+
 /// The simulation and its crosslinks.
 pub struct Biofilm {
     /// The engine simulation.
@@ -53,34 +65,13 @@ pub struct Biofilm {
 impl Biofilm {
     /// Starts the simulation of a built system.
     pub fn new(config: &Config, built: Built) -> Result<Self, EngineError> {
-        let settings = Settings {
-            dt: config.run.dt,
-            skin: config.run.skin,
-            seed: config.run.seed,
-            threads: config.run.threads,
-            bonded_pairs_interact: config.interactions.bonded_pairs_interact,
-            ..Settings::default()
-        };
-        let n = built.system.particles.len();
-        let mut chains = vec![Vec::new(); config.polymers.chains];
-        for (t, r) in built.roles.iter().enumerate() {
-            if let Role::Polymer(c) = r {
-                chains[*c as usize].push(t as u32);
-            }
-        }
-        Ok(Self {
-            sim: Simulation::new(built.system, built.dpd, settings)?,
-            config: config.clone(),
-            roles: built.roles,
-            kinetics: Crosslinker::new(&config.crosslinks, n, config.run.seed),
-            window: 0,
-            chains,
-        })
+        let sim = Simulation::new(built.system, built.dpd, engine_settings(config))?;
+        Ok(Self::with_simulation(config, built.roles, sim))
     }
 
     /// Continues from a checkpoint: `built` is the freshly built model of `config` (for the
-    /// roles and pair force), `state` the saved system, `step`/`rebuilds` the engine's counters,
-    /// `partners` and `window` the kinetics' state.
+    /// roles and pair force; its system is not used), `state` the saved system, `step`/`rebuilds`
+    /// the engine's counters, `partners` and `window` the kinetics' state.
     pub fn restore(
         config: &Config,
         built: Built,
@@ -89,10 +80,8 @@ impl Biofilm {
         partners: &[u32],
         window: u64,
     ) -> Result<Self, EngineError> {
-        let mut bio = Self::new(config, built)?;
-        let settings = bio.sim.settings().clone();
-        let dpd = bio.sim.dpd().clone();
-        bio.sim = Simulation::restore(state, dpd, settings, step, rebuilds)?;
+        let sim = Simulation::restore(state, built.dpd, engine_settings(config), step, rebuilds)?;
+        let mut bio = Self::with_simulation(config, built.roles, sim);
         for (a, &b) in partners.iter().enumerate() {
             if b != FREE && (a as u32) < b {
                 bio.kinetics.set_partner(a as u32, b);
@@ -100,6 +89,23 @@ impl Biofilm {
         }
         bio.window = window;
         Ok(bio)
+    }
+
+    fn with_simulation(config: &Config, roles: Vec<Role>, sim: Simulation) -> Self {
+        let mut chains = vec![Vec::new(); config.polymers.chains];
+        for (t, r) in roles.iter().enumerate() {
+            if let Role::Polymer(c) = r {
+                chains[*c as usize].push(t as u32);
+            }
+        }
+        Self {
+            kinetics: Crosslinker::new(&config.crosslinks, roles.len(), config.run.seed),
+            sim,
+            config: config.clone(),
+            roles,
+            window: 0,
+            chains,
+        }
     }
 
     /// Index of the next kinetics window.

@@ -296,8 +296,3 @@ pub fn build(config: &Config) -> Result<Built, BuildError> {
     };
     Ok(Built { system: sys, dpd, roles, bacteria, report })
 }
-
-/// Whether `r` lies inside any of the bacteria (distance to the axis below the radius).
-pub fn inside_bacteria(bx: &PeriodicBox, bacteria: &[Placement], radius: f64, length: f64, r: [f64; 3]) -> bool {
-    bacteria.iter().any(|o| point_segment(bx.minimum_image(sub(r, o.centre)), o.axis, 0.5 * length) < radius)
-}

@@ -132,7 +132,8 @@ fn csv_row(o: &Observables) -> String {
     )
 }
 
-fn block_stats(x: &[f64], blocks: usize) -> (f64, f64) {
+/// Mean and standard error of `x` from `blocks` block averages.
+pub(crate) fn block_stats(x: &[f64], blocks: usize) -> (f64, f64) {
     let len = x.len() / blocks;
     if len == 0 {
         return (x.iter().sum::<f64>() / x.len().max(1) as f64, f64::NAN);
@@ -188,7 +189,7 @@ pub fn run(
     let (mut bio, mut series, mut events_log, mut trajectory, mut kinetics_wall, mut wall_before) = if resume {
         let text = fs::read_to_string(&ckpt_path).with_context(|| format!("reading {}", ckpt_path.display()))?;
         let ck: Checkpoint = serde_json::from_str(&text).with_context(|| format!("parsing {}", ckpt_path.display()))?;
-        let mut state = built.system.clone();
+        let mut state = biofilm_engine::System::new(built.system.bx, built.system.types.clone())?;
         let mut particles = Particles::default();
         for p in &ck.particles {
             let tag = particles.push(p.pos, p.kind);
@@ -200,8 +201,8 @@ pub fn run(
         }
         state.particles = particles;
         let mut bonds = biofilm_engine::Bonds::new(ck.particles.len());
-        for t in built.system.bonds.types() {
-            bonds.add_type("bond", t.k, t.l0)?;
+        for (t, name) in built.system.bonds.types().iter().zip(bond_types::NAMES) {
+            bonds.add_type(name, t.k, t.l0)?;
         }
         for &(a, b, kind) in &ck.bonds {
             bonds.add(a, b, kind)?;
