@@ -13,6 +13,10 @@
 //! that image pair, v_i − v_j − n_z u x̂ (n_z the image count across the sheared boundary, u the
 //! velocity jump; the LAMMPS and HOOMD convention), so the dissipative force sees the flow.
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
+use crate::cpu::{Simd, simd};
 use crate::error::EngineError;
 use crate::neighbour::NeighbourList;
 use crate::neighbour::Slab;
@@ -144,6 +148,19 @@ impl DpdForce {
     /// Adds the DPD forces of every listed pair to `force`; with `measure` it also returns the
     /// energy and the virial (otherwise a zero tally, and a faster loop).
     pub fn compute(&self, nl: &NeighbourList, inp: &PairInputs, force: &mut [[f64; 3]], measure: bool) -> PairTally {
+        self.compute_with(simd(), nl, inp, force, measure)
+    }
+
+    /// [`Self::compute`] on the SIMD path `level`, which must not exceed what the CPU has.
+    fn compute_with(
+        &self,
+        level: Simd,
+        nl: &NeighbourList,
+        inp: &PairInputs,
+        force: &mut [[f64; 3]],
+        measure: bool,
+    ) -> PairTally {
+        assert!(level <= crate::cpu::detected(), "SIMD level {level:?} not supported by this CPU");
         // The kernel reads without bounds checks; these are the facts it relies on. Neighbour
         // indices were below the particle count when the list was built, and the count is the same.
         let n = inp.pos.len();
@@ -152,9 +169,33 @@ impl DpdForce {
         assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
         assert!(self.a.len() == self.n_types * self.n_types);
         let shared = SharedForces(force.as_mut_ptr());
-        let avx2 = has_avx2();
         // The velocity correction across the sheared boundary is compiled in only when needed.
         let shear = inp.bx.shear_velocity() != 0.0;
+        let tally = |tallies: Vec<PairTally>| {
+            let mut total = PairTally::default();
+            for t in &tallies {
+                total.add(t);
+            }
+            total
+        };
+        #[cfg(target_arch = "x86_64")]
+        if level == Simd::Avx512 && n < i32::MAX as usize / 3 {
+            // Types widened to 32 bits, for gathers.
+            let kinds: Vec<u32> = inp.kind.iter().map(|&k| u32::from(k)).collect();
+            return tally(nl.phased(|slab| {
+                // SAFETY: the CPU has AVX-512 F, VL and DQ (detected), the facts above are
+                // checked, and 3 N < 2³¹.
+                unsafe {
+                    match (measure, shear) {
+                        (true, false) => avx512::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared),
+                        (false, false) => avx512::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared),
+                        (true, true) => avx512::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared),
+                        (false, true) => avx512::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared),
+                    }
+                }
+            }));
+        }
+        let avx2 = level >= Simd::Avx2;
         let tallies = nl.phased(|slab| match (measure, avx2, shear) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU supports AVX2 (checked at run time).
@@ -173,11 +214,7 @@ impl DpdForce {
             (true, _, true) => self.slab_kernel::<true, false, true>(nl, slab, inp, &shared),
             (false, _, true) => self.slab_kernel::<false, false, true>(nl, slab, inp, &shared),
         });
-        let mut total = PairTally::default();
-        for t in &tallies {
-            total.add(t);
-        }
-        total
+        tally(tallies)
     }
 
     /// The kernel compiled for AVX2. Floating-point results are identical to the baseline
@@ -421,23 +458,13 @@ impl Scratch {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-fn has_avx2() -> bool {
-    std::is_x86_feature_detected!("avx2")
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn has_avx2() -> bool {
-    false
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::noise::pair_noise;
 
-    /// The slab kernel (all its passes and SIMD paths) against a plain O(N²) loop over all
-    /// pairs: forces, energy and the three virials agree to round-off.
+    /// The slab kernel against a plain O(N²) loop over all pairs: forces, energy and the three
+    /// virials agree to round-off; its SIMD paths agree with it bit for bit.
     #[test]
     fn kernel_matches_all_pairs_reference() {
         check_against_reference(0.0, 0.0);
@@ -474,7 +501,22 @@ mod tests {
         nl.build(&bx, &pos, &[], |_, _| false);
         let inp = PairInputs { bx: &bx, pos: &pos, vel: &vel, kind: &kind, tag: &tag, step: 12345, seed: 99, dt: 0.01 };
         let mut force = vec![[0.0; 3]; n];
-        let tally = dpd.compute(&nl, &inp, &mut force, true);
+        let tally = dpd.compute_with(Simd::Portable, &nl, &inp, &mut force, true);
+        // Every SIMD path this CPU has gives the portable kernel's numbers to the last bit.
+        for level in [Simd::Avx2, Simd::Avx512].into_iter().filter(|&l| l <= crate::cpu::detected()) {
+            let mut f_simd = vec![[0.0; 3]; n];
+            let t_simd = dpd.compute_with(level, &nl, &inp, &mut f_simd, true);
+            let bits = |f: &[[f64; 3]]| f.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(bits(&f_simd) == bits(&force), "{level:?} forces differ from the portable kernel's");
+            assert_eq!(t_simd.energy.to_bits(), tally.energy.to_bits(), "{level:?} energy");
+            for (a, b) in [
+                (t_simd.conservative, tally.conservative),
+                (t_simd.dissipative, tally.dissipative),
+                (t_simd.random, tally.random),
+            ] {
+                assert!(a.0.iter().zip(&b.0).all(|(x, y)| x.to_bits() == y.to_bits()), "{level:?} virial");
+            }
+        }
 
         let mut f_ref = vec![[0.0f64; 3]; n];
         let mut t_ref = PairTally::default();

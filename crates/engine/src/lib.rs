@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod bonds;
+pub mod cpu;
 pub mod dpd;
 pub mod error;
 pub mod gsd;

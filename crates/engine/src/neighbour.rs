@@ -355,7 +355,7 @@ impl NeighbourList {
         let range2 = (self.cutoff + self.skin).powi(2);
         let (cell_start, cell_order, binned) = (&self.cell_start, &self.cell_order, &self.binned);
         let check_exclusions = !may_exclude.is_empty();
-        let avx512 = has_avx512();
+        let avx512 = crate::cpu::simd() == crate::cpu::Simd::Avx512;
         self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
             let layers = s * layers_per_slab..(s + 1) * layers_per_slab;
             let first = cell_start[layers.start * layer_cells] as usize;
@@ -506,16 +506,6 @@ impl NeighbourList {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-fn has_avx512() -> bool {
-    std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl")
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn has_avx512() -> bool {
-    false
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -535,7 +525,7 @@ mod tests {
             k0 in 0usize..1000,
             range2 in 0.1f64..4.0,
         ) {
-            if has_avx512() {
+            if crate::cpu::detected() == crate::cpu::Simd::Avx512 {
                 let xs: Vec<f64> = pts.iter().map(|p| p[0]).collect();
                 let ys: Vec<f64> = pts.iter().map(|p| p[1]).collect();
                 let zs: Vec<f64> = pts.iter().map(|p| p[2]).collect();

@@ -214,3 +214,86 @@ mod avx2_tests {
         }
     }
 }
+
+/// [`pair_noise`] of eight pairs in AVX-512 lanes, `lo[l] < hi[l]` being the tags of pair `l`.
+/// Each Philox round is two 32 × 32 → 64-bit multiplies and two three-way XORs on 64-bit lanes
+/// whose upper halves may hold junk (the multiplies read only the lower halves). Bit-identical
+/// to [`pair_noise`] (a test checks it).
+///
+/// # Safety
+/// Called from code not compiled for AVX-512 F and DQ, the CPU must support them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq")]
+#[inline]
+pub fn pair_noise_x8(
+    seed: u64,
+    step: u64,
+    lo: std::arch::x86_64::__m256i,
+    hi: std::arch::x86_64::__m256i,
+) -> std::arch::x86_64::__m512d {
+    use std::arch::x86_64::*;
+    const M0: i64 = 0xD251_1F53;
+    const M1: i64 = 0xCD9E_8D57;
+    const W0: u32 = 0x9E37_79B9;
+    const W1: u32 = 0xBB67_AE85;
+    let (m0, m1) = (_mm512_set1_epi64(M0), _mm512_set1_epi64(M1));
+    let (mut x0, mut x1) = (_mm512_cvtepu32_epi64(lo), _mm512_cvtepu32_epi64(hi));
+    let mut x2 = _mm512_set1_epi64(step as u32 as i64);
+    let mut x3 = _mm512_set1_epi64((step >> 32) as u32 as i64);
+    let mut key = [seed as u32, (seed >> 32) as u32];
+    for round in 0..10 {
+        if round > 0 {
+            key[0] = key[0].wrapping_add(W0);
+            key[1] = key[1].wrapping_add(W1);
+        }
+        let p0 = _mm512_mul_epu32(x0, m0);
+        let p1 = _mm512_mul_epu32(x2, m1);
+        // 0x96: a ^ b ^ c.
+        let n0 = _mm512_ternarylogic_epi64::<0x96>(_mm512_srli_epi64::<32>(p1), x1, _mm512_set1_epi64(key[0] as i64));
+        let n2 = _mm512_ternarylogic_epi64::<0x96>(_mm512_srli_epi64::<32>(p0), x3, _mm512_set1_epi64(key[1] as i64));
+        x1 = p1;
+        x3 = p0;
+        x0 = n0;
+        x2 = n2;
+    }
+    // The lower 32 bits of x0 as f64 (exact), then u on (0, 1) and the unit-variance number.
+    let w = _mm512_cvtepu32_pd(_mm512_cvtepi64_epi32(x0));
+    let u = _mm512_mul_pd(_mm512_add_pd(w, _mm512_set1_pd(0.5)), _mm512_set1_pd(1.0 / 4_294_967_296.0));
+    _mm512_mul_pd(_mm512_set1_pd(SQRT3), _mm512_sub_pd(_mm512_mul_pd(_mm512_set1_pd(2.0), u), _mm512_set1_pd(1.0)))
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod avx512_tests {
+    use super::*;
+
+    #[test]
+    fn avx512_lanes_match_scalar() {
+        if crate::cpu::detected() < crate::cpu::Simd::Avx512 {
+            return;
+        }
+        for step in [0u64, 3, 1 << 33, u64::MAX - 1] {
+            for seed in [0u64, 42, u64::MAX] {
+                let a: [u32; 8] = std::array::from_fn(|l| (l as u32).wrapping_mul(2_654_435_761));
+                let b: [u32; 8] = std::array::from_fn(|l| (l as u32 + 1).wrapping_mul(40_503) | 1 << 31);
+                let lo: [u32; 8] = std::array::from_fn(|l| a[l].min(b[l]));
+                let hi: [u32; 8] = std::array::from_fn(|l| a[l].max(b[l]));
+                let mut out = [0.0; 8];
+                // SAFETY: AVX-512 F and DQ were detected above; the loads and the store touch
+                // the eight elements of the arrays.
+                unsafe {
+                    use std::arch::x86_64::*;
+                    let v = pair_noise_x8(
+                        seed,
+                        step,
+                        _mm256_loadu_si256(lo.as_ptr().cast()),
+                        _mm256_loadu_si256(hi.as_ptr().cast()),
+                    );
+                    _mm512_storeu_pd(out.as_mut_ptr(), v);
+                }
+                for l in 0..8 {
+                    assert_eq!(out[l].to_bits(), pair_noise(seed, step, lo[l], hi[l]).to_bits(), "lane {l}");
+                }
+            }
+        }
+    }
+}

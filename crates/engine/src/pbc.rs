@@ -128,6 +128,32 @@ impl PeriodicBox {
         (d, nz)
     }
 
+    /// [`Self::minimum_image_with_count`] of eight separations at once, in AVX-512 lanes: the
+    /// same operations in the same order, so the same bits.
+    ///
+    /// # Safety
+    /// Called from code not compiled for AVX-512 F, the CPU must support it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub fn minimum_image_with_count_x8(
+        &self,
+        d: [std::arch::x86_64::__m512d; 3],
+    ) -> ([std::arch::x86_64::__m512d; 3], std::arch::x86_64::__m512d) {
+        use std::arch::x86_64::*;
+        let round = _mm512_set1_pd(6_755_399_441_055_744.0);
+        let round = |x| _mm512_sub_pd(_mm512_add_pd(x, round), round);
+        let [mut dx, mut dy, mut dz] = d;
+        let nz = round(_mm512_mul_pd(dz, _mm512_set1_pd(self.inverse[2])));
+        dz = _mm512_sub_pd(dz, _mm512_mul_pd(nz, _mm512_set1_pd(self.lengths[2])));
+        dx = _mm512_sub_pd(dx, _mm512_mul_pd(nz, _mm512_set1_pd(self.offset)));
+        let nx = round(_mm512_mul_pd(dx, _mm512_set1_pd(self.inverse[0])));
+        dx = _mm512_sub_pd(dx, _mm512_mul_pd(nx, _mm512_set1_pd(self.lengths[0])));
+        let ny = round(_mm512_mul_pd(dy, _mm512_set1_pd(self.inverse[1])));
+        dy = _mm512_sub_pd(dy, _mm512_mul_pd(ny, _mm512_set1_pd(self.lengths[1])));
+        ([dx, dy, dz], nz)
+    }
+
     /// The shortest periodic image of the separation `d = r_i − r_j`; see
     /// [`Self::minimum_image_with_count`].
     #[inline(always)]

@@ -1,0 +1,51 @@
+//! Which SIMD paths the kernels may take on this CPU: detected once, at run time.
+//!
+//! Every SIMD path gives bit-for-bit the results of the portable code (each has a test that
+//! checks it), so the choice changes speed only. `BIOFILM_SIMD=avx2` or `BIOFILM_SIMD=portable`
+//! caps the choice (for benchmarks that compare the paths in one binary).
+
+use std::sync::OnceLock;
+
+/// The widest instruction set the kernels use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Simd {
+    /// Plain Rust, whatever the compiler makes of it for the baseline target.
+    Portable,
+    /// AVX2 (256-bit integer lanes for the pair noise).
+    Avx2,
+    /// AVX-512 F, VL and DQ (masked gathers, compress-stores, 8 f64 lanes).
+    Avx512,
+}
+
+/// The SIMD level detected on this CPU, capped by `BIOFILM_SIMD` if it is set.
+pub fn simd() -> Simd {
+    static LEVEL: OnceLock<Simd> = OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let cap = match std::env::var("BIOFILM_SIMD").as_deref() {
+            Ok("portable") => Simd::Portable,
+            Ok("avx2") => Simd::Avx2,
+            _ => Simd::Avx512,
+        };
+        detected().min(cap)
+    })
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn detected() -> Simd {
+    if std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("avx512vl")
+        && std::is_x86_feature_detected!("avx512dq")
+        && std::is_x86_feature_detected!("avx2")
+    {
+        Simd::Avx512
+    } else if std::is_x86_feature_detected!("avx2") {
+        Simd::Avx2
+    } else {
+        Simd::Portable
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+pub(crate) fn detected() -> Simd {
+    Simd::Portable
+}

@@ -1,0 +1,260 @@
+//! The DPD pair kernel in AVX-512 lanes: eight candidates or pairs per instruction.
+//!
+//! The same batches and passes as the portable kernel ([`DpdForce::slab_kernel`]), with
+//! (1) masked gathers of the partners' positions, the minimum image in lanes and
+//! compress-stores of the pairs within the cutoff, (2) one pass that gathers velocities, types
+//! and tags, draws the noise ([`pair_noise_x8`]) and evaluates the force vectors, and (3) the
+//! accumulation on each i and the scatter to its partners in list order, as the portable kernel
+//! does. Every floating-point operation is the portable one, in the same order and without
+//! fused multiply-adds, so the forces are the same to the last bit (a test checks it).
+
+use super::{BATCH, DpdForce, PairInputs, PairTally, SharedForces};
+use crate::neighbour::{NeighbourList, Slab};
+use crate::noise::pair_noise_x8;
+use std::arch::x86_64::*;
+
+/// Lanes per vector.
+const W: usize = 8;
+
+/// Per-slab work arrays: one entry per pair within the cutoff of the current batch (plus a
+/// vector's worth of slack, since every store writes whole vectors).
+struct Scratch {
+    j: Vec<u32>,
+    tag_i: Vec<u32>,
+    row_i: Vec<u32>,
+    vi: [Vec<f64>; 3],
+    ux: Vec<f64>,
+    d: [Vec<f64>; 3],
+    r2: Vec<f64>,
+    f: [Vec<f64>; 3],
+    /// Conservative, dissipative and random force over r, and the pair energy (measured steps).
+    fc: Vec<f64>,
+    fd: Vec<f64>,
+    fr: Vec<f64>,
+    energy: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self {
+            j: vec![0; n],
+            tag_i: vec![0; n],
+            row_i: vec![0; n],
+            vi: [z(), z(), z()],
+            ux: z(),
+            d: [z(), z(), z()],
+            r2: z(),
+            f: [z(), z(), z()],
+            fc: z(),
+            fd: z(),
+            fr: z(),
+            energy: z(),
+        }
+    }
+}
+
+/// The forces of one slab's pairs (see [`DpdForce::compute`]); `kinds` are the particle types
+/// widened to 32 bits (for gathers).
+///
+/// # Safety
+/// The CPU must support AVX-512 F, VL and DQ. `compute` must have checked what the portable
+/// kernel relies on (lengths, neighbour and type indices in range), and 3 N < 2³¹.
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
+    dpd: &DpdForce,
+    nl: &NeighbourList,
+    slab: &Slab,
+    inp: &PairInputs,
+    kinds: &[u32],
+    shared: &SharedForces,
+) -> PairTally {
+    let rc = dpd.cutoff;
+    let inv_rc = _mm512_set1_pd(1.0 / rc);
+    let rc2 = _mm512_set1_pd(rc * rc);
+    let inv_sqrt_dt = _mm512_set1_pd(1.0 / inp.dt.sqrt());
+    let half = _mm512_set1_pd(0.5);
+    let rc_v = _mm512_set1_pd(rc);
+    let one = _mm512_set1_pd(1.0);
+    let zero = _mm512_setzero_pd();
+    let u_shear = _mm512_set1_pd(inp.bx.shear_velocity());
+    let nt = dpd.n_types as u32;
+    let order = &nl.cell_order()[slab.members.clone()];
+    let mut tally = PairTally::default();
+    let f = shared.0;
+    let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
+    // A batch stops growing once it holds BATCH pairs; its last particle may add up to
+    // max_nbrs, and every store writes W lanes.
+    let mut sc = Scratch::new(BATCH + max_nbrs + W);
+    let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
+    let (pos, vel, tag) = (inp.pos.as_ptr().cast::<f64>(), inp.vel.as_ptr().cast::<f64>(), inp.tag.as_ptr());
+    let (a_tab, g_tab, s_tab) = (dpd.a.as_ptr(), dpd.gamma.as_ptr(), dpd.sigma.as_ptr());
+    let mut next = 0;
+    while next < order.len() {
+        // Pass 1: the pairs within the cutoff, particle after particle, W candidates at a time.
+        segments.clear();
+        let mut m = 0;
+        while next < order.len() && m < BATCH {
+            let k = next;
+            next += 1;
+            let i = order[k] as usize;
+            let (pi, vi) = (inp.pos[i], inp.vel[i]);
+            let p = [_mm512_set1_pd(pi[0]), _mm512_set1_pd(pi[1]), _mm512_set1_pd(pi[2])];
+            let v = [_mm512_set1_pd(vi[0]), _mm512_set1_pd(vi[1]), _mm512_set1_pd(vi[2])];
+            let tag_i = _mm256_set1_epi32(inp.tag[i] as i32);
+            let row_i = _mm256_set1_epi32((inp.kind[i] as u32 * nt) as i32);
+            let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
+            let plain = slab.plain[k];
+            let start = m;
+            for c in (0..nbrs.len()).step_by(W) {
+                let rest = nbrs.len() - c;
+                let lanes: __mmask8 = if rest >= W { 0xff } else { (1u8 << rest) - 1 };
+                // SAFETY: the masked load reads neighbours c.. below nbrs.len(); the gathers
+                // read (masked) positions of neighbours, below N; the stores write W lanes
+                // from m < BATCH + (neighbours of i so far), within the scratch.
+                unsafe {
+                    let jv = _mm256_maskz_loadu_epi32(lanes, nbrs.as_ptr().add(c).cast());
+                    let j3 = _mm256_add_epi32(_mm256_add_epi32(jv, jv), jv);
+                    let pj = [
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, pos),
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, pos.add(1)),
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, pos.add(2)),
+                    ];
+                    let mut d = [_mm512_sub_pd(p[0], pj[0]), _mm512_sub_pd(p[1], pj[1]), _mm512_sub_pd(p[2], pj[2])];
+                    let mut nz = zero;
+                    if !plain {
+                        (d, nz) = inp.bx.minimum_image_with_count_x8(d);
+                    }
+                    let r2 = _mm512_add_pd(
+                        _mm512_add_pd(_mm512_mul_pd(d[0], d[0]), _mm512_mul_pd(d[1], d[1])),
+                        _mm512_mul_pd(d[2], d[2]),
+                    );
+                    let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, rc2)
+                        & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(r2, zero);
+                    _mm256_storeu_si256(sc.j.as_mut_ptr().add(m).cast(), _mm256_maskz_compress_epi32(keep, jv));
+                    for a in 0..3 {
+                        _mm512_storeu_pd(sc.d[a].as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, d[a]));
+                        _mm512_storeu_pd(sc.vi[a].as_mut_ptr().add(m), v[a]);
+                    }
+                    _mm512_storeu_pd(sc.r2.as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, r2));
+                    if SHEAR {
+                        let ux = _mm512_mul_pd(nz, u_shear);
+                        _mm512_storeu_pd(sc.ux.as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, ux));
+                    }
+                    _mm256_storeu_si256(sc.tag_i.as_mut_ptr().add(m).cast(), tag_i);
+                    _mm256_storeu_si256(sc.row_i.as_mut_ptr().add(m).cast(), row_i);
+                    m += keep.count_ones() as usize;
+                }
+            }
+            if m > start {
+                segments.push((i, m));
+            }
+        }
+        if m == 0 {
+            continue;
+        }
+        // Pass 2: relative velocities, coefficients, noise and force vectors, W pairs at a time.
+        for n in (0..m).step_by(W) {
+            let rest = m - n;
+            let lanes: __mmask8 = if rest >= W { 0xff } else { (1u8 << rest) - 1 };
+            // SAFETY: every load reads W lanes from n < m within the scratch; the gathers read
+            // (masked) velocities, types and tags of partners (below N) and type-pair
+            // coefficients (row_i + kind_j < n_types²); the stores write W lanes from n.
+            unsafe {
+                let jv = _mm256_loadu_si256(sc.j.as_ptr().add(n).cast());
+                let j3 = _mm256_add_epi32(_mm256_add_epi32(jv, jv), jv);
+                let zi = _mm256_setzero_si256();
+                let vj = [
+                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel),
+                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(1)),
+                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(2)),
+                ];
+                let vjx = if SHEAR { _mm512_add_pd(vj[0], _mm512_loadu_pd(sc.ux.as_ptr().add(n))) } else { vj[0] };
+                let d = [
+                    _mm512_loadu_pd(sc.d[0].as_ptr().add(n)),
+                    _mm512_loadu_pd(sc.d[1].as_ptr().add(n)),
+                    _mm512_loadu_pd(sc.d[2].as_ptr().add(n)),
+                ];
+                let vi = [
+                    _mm512_loadu_pd(sc.vi[0].as_ptr().add(n)),
+                    _mm512_loadu_pd(sc.vi[1].as_ptr().add(n)),
+                    _mm512_loadu_pd(sc.vi[2].as_ptr().add(n)),
+                ];
+                let ev = _mm512_add_pd(
+                    _mm512_add_pd(
+                        _mm512_mul_pd(d[0], _mm512_sub_pd(vi[0], vjx)),
+                        _mm512_mul_pd(d[1], _mm512_sub_pd(vi[1], vj[1])),
+                    ),
+                    _mm512_mul_pd(d[2], _mm512_sub_pd(vi[2], vj[2])),
+                );
+                let kind_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, kinds.as_ptr().cast());
+                let t = _mm256_add_epi32(_mm256_loadu_si256(sc.row_i.as_ptr().add(n).cast()), kind_j);
+                let a = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, a_tab);
+                let g = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, g_tab);
+                let s = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, s_tab);
+                let tag_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, tag.cast());
+                let tag_i = _mm256_loadu_si256(sc.tag_i.as_ptr().add(n).cast());
+                let theta =
+                    pair_noise_x8(inp.seed, inp.step, _mm256_min_epu32(tag_i, tag_j), _mm256_max_epu32(tag_i, tag_j));
+                let r2 = _mm512_loadu_pd(sc.r2.as_ptr().add(n));
+                let r = _mm512_sqrt_pd(r2);
+                let inv_r = _mm512_div_pd(one, r);
+                let w = _mm512_sub_pd(one, _mm512_mul_pd(r, inv_rc));
+                let fc = _mm512_mul_pd(_mm512_mul_pd(a, w), inv_r);
+                let neg_g = _mm512_xor_pd(g, _mm512_set1_pd(-0.0));
+                let fd = _mm512_mul_pd(
+                    _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(neg_g, w), w), ev), inv_r),
+                    inv_r,
+                );
+                let fr = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(s, w), theta), inv_sqrt_dt), inv_r);
+                let sum = _mm512_add_pd(_mm512_add_pd(fc, fd), fr);
+                for c in 0..3 {
+                    _mm512_storeu_pd(sc.f[c].as_mut_ptr().add(n), _mm512_mul_pd(sum, d[c]));
+                }
+                if MEASURE {
+                    _mm512_storeu_pd(sc.fc.as_mut_ptr().add(n), fc);
+                    _mm512_storeu_pd(sc.fd.as_mut_ptr().add(n), fd);
+                    _mm512_storeu_pd(sc.fr.as_mut_ptr().add(n), fr);
+                    let e = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(half, a), rc_v), w), w);
+                    _mm512_storeu_pd(sc.energy.as_mut_ptr().add(n), e);
+                }
+            }
+        }
+        // Pass 3: accumulation on each i and scatter to its partners, in list order.
+        let (js, fx, fy, fz) = (&sc.j[..m], &sc.f[0][..m], &sc.f[1][..m], &sc.f[2][..m]);
+        let mut first = 0;
+        for &(i, end) in &segments {
+            let mut fi = [0.0f64; 3];
+            for n in first..end {
+                let fv = [fx[n], fy[n], fz[n]];
+                fi[0] += fv[0];
+                fi[1] += fv[1];
+                fi[2] += fv[2];
+                // SAFETY: j is below the particle count and lies in this slab or the next
+                // one, which no concurrently running task of the same phase touches.
+                unsafe {
+                    let fj = &mut *f.add(js[n] as usize);
+                    fj[0] -= fv[0];
+                    fj[1] -= fv[1];
+                    fj[2] -= fv[2];
+                }
+                if MEASURE {
+                    let d = [sc.d[0][n], sc.d[1][n], sc.d[2][n]];
+                    tally.energy += sc.energy[n];
+                    tally.conservative.add_outer(d, sc.fc[n]);
+                    tally.dissipative.add_outer(d, sc.fd[n]);
+                    tally.random.add_outer(d, sc.fr[n]);
+                }
+            }
+            // SAFETY: i belongs to this slab.
+            unsafe {
+                let fi_out = &mut *f.add(i);
+                fi_out[0] += fi[0];
+                fi_out[1] += fi[1];
+                fi_out[2] += fi[2];
+            }
+            first = end;
+        }
+    }
+    tally
+}
