@@ -12,7 +12,7 @@ IN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../../shared/b
 DATA = os.path.expanduser("~/.cache/biofilm-bench/lammps/data")
 LOG = "/tmp/biofilm-paired/log.lammps"
 os.makedirs(os.path.dirname(LOG), exist_ok=True)
-cases = [("solvent", 20, 2000), ("solvent", 40, 400), ("polymer", 20, 2000)]
+cases = [c for c in [("solvent", 20, 2000), ("solvent", 40, 400), ("polymer", 20, 2000)] if os.environ.get("CASES", "all") == "all" or f"{c[0]}{c[1]}" in os.environ["CASES"].split(",")]
 rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
 bins = sys.argv[2:] or ["target/release/biofilm"]
 def lammps(w, L, n, rep):

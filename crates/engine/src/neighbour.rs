@@ -71,13 +71,16 @@ fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f6
     unsafe { out.set_len(base + m) };
 }
 
-/// [`push_within`] four candidates at a time with AVX-512 (VL) masks and compress-stores:
-/// the same comparisons on the same numbers (no fused multiply-add), so the same list.
+/// [`push_within`] eight candidates at a time with AVX-512 masks, compressing the accepted
+/// ones in a register and storing the whole vector (a compress-store to memory is slow on
+/// Intel cores): the same comparisons on the same numbers (no fused multiply-add), so the same
+/// list.
 ///
 /// # Safety
 /// The CPU must support AVX-512F and AVX-512VL.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl")]
+#[inline]
 unsafe fn push_within_avx512(
     out: &mut Vec<u32>,
     q: [f64; 3],
@@ -90,28 +93,29 @@ unsafe fn push_within_avx512(
     use std::arch::x86_64::*;
     let n = xs.len();
     let (ys, zs) = (&ys[..n], &zs[..n]);
-    out.reserve(n);
+    // Every store writes 8 entries from base + m ≤ base + n.
+    out.reserve(n + 8);
     let base = out.len();
+    let dst = out.as_mut_ptr().wrapping_add(base);
     let mut m = 0;
-    let (qx, qy, qz, r2) = (_mm256_set1_pd(q[0]), _mm256_set1_pd(q[1]), _mm256_set1_pd(q[2]), _mm256_set1_pd(range2));
-    let mut idx = _mm_add_epi32(_mm_set1_epi32(k0 as i32), _mm_setr_epi32(0, 1, 2, 3));
+    let (qx, qy, qz, r2) = (_mm512_set1_pd(q[0]), _mm512_set1_pd(q[1]), _mm512_set1_pd(q[2]), _mm512_set1_pd(range2));
+    let mut idx = _mm256_add_epi32(_mm256_set1_epi32(k0 as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
     let mut c = 0;
     while c < n {
-        let lanes: __mmask8 = if n - c >= 4 { 0xf } else { (1u8 << (n - c)) - 1 };
-        // SAFETY: the masked loads touch only elements c..c + 4 that lie below n; the
-        // compress-store writes at most popcount(mask) ≤ n − c entries from base + m, within
-        // the n reserved above (m ≤ c).
+        let lanes: __mmask8 = if n - c >= 8 { 0xff } else { (1u8 << (n - c)) - 1 };
+        // SAFETY: the masked loads touch only elements c..c + 8 that lie below n; the store
+        // writes 8 entries from base + m with m ≤ c < n, within the n + 8 reserved above.
         unsafe {
-            let dx = _mm256_sub_pd(qx, _mm256_maskz_loadu_pd(lanes, xs.as_ptr().add(c)));
-            let dy = _mm256_sub_pd(qy, _mm256_maskz_loadu_pd(lanes, ys.as_ptr().add(c)));
-            let dz = _mm256_sub_pd(qz, _mm256_maskz_loadu_pd(lanes, zs.as_ptr().add(c)));
-            let d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
-            let keep = _mm256_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, d2, r2);
-            _mm_mask_compressstoreu_epi32(out.as_mut_ptr().add(base + m).cast(), keep, idx);
+            let dx = _mm512_sub_pd(qx, _mm512_maskz_loadu_pd(lanes, xs.as_ptr().add(c)));
+            let dy = _mm512_sub_pd(qy, _mm512_maskz_loadu_pd(lanes, ys.as_ptr().add(c)));
+            let dz = _mm512_sub_pd(qz, _mm512_maskz_loadu_pd(lanes, zs.as_ptr().add(c)));
+            let d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+            let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, d2, r2);
+            _mm256_storeu_si256(dst.add(m).cast(), _mm256_maskz_compress_epi32(keep, idx));
             m += keep.count_ones() as usize;
         }
-        idx = _mm_add_epi32(idx, _mm_set1_epi32(4));
-        c += 4;
+        idx = _mm256_add_epi32(idx, _mm256_set1_epi32(8));
+        c += 8;
     }
     // SAFETY: the first base + m entries are initialised (the old ones and the compressed).
     unsafe { out.set_len(base + m) };
@@ -124,14 +128,13 @@ struct RowScan<'a> {
     row: usize,
     first: usize,
     range2: f64,
-    avx512: bool,
 }
 
 impl RowScan<'_> {
     /// Appends the particles of cells `c0..=c1` of the row (from cell-order position
     /// `first` on) that lie within the range of `q`.
     #[inline(always)]
-    fn scan(&self, out: &mut Vec<u32>, c0: isize, c1: isize, q: [f64; 3]) {
+    fn scan<const AVX512: bool>(&self, out: &mut Vec<u32>, c0: isize, c1: isize, q: [f64; 3]) {
         if c1 < c0 {
             return;
         }
@@ -141,8 +144,9 @@ impl RowScan<'_> {
             let b = self.binned;
             let (xs, ys, zs) = (&b[0][k0..k1], &b[1][k0..k1], &b[2][k0..k1]);
             #[cfg(target_arch = "x86_64")]
-            if self.avx512 {
-                // SAFETY: `avx512` is set only where the CPU has AVX-512F and VL.
+            if AVX512 {
+                // SAFETY: AVX512 is set only by callers compiled for AVX-512F and VL, which run
+                // where the CPU has them.
                 unsafe { push_within_avx512(out, q, xs, ys, zs, k0, self.range2) };
                 return;
             }
@@ -184,6 +188,170 @@ impl Top2 {
     /// Whether the two largest displacements add up to more than `skin`.
     pub fn exceeds(&self, skin: f64) -> bool {
         self.0[0].sqrt() + self.0[1].sqrt() > skin
+    }
+}
+
+/// What the build of one slab reads: the binned particles and the geometry of the stencil.
+struct BuildPlan<'a, F> {
+    bx: &'a PeriodicBox,
+    cell_start: &'a [u32],
+    cell_order: &'a [u32],
+    binned: &'a [Vec<f64>; 3],
+    grid: [usize; 3],
+    widths: [f64; 3],
+    inv_wx: f64,
+    /// For each row y of cells, the rows (y', y shift of its image) it meets.
+    y_rows: Vec<Vec<(usize, f64)>>,
+    layers_per_slab: usize,
+    range2: f64,
+    exact_shifts: bool,
+    offset: f64,
+    may_exclude: &'a [bool],
+    excluded: F,
+}
+
+impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
+    /// [`Self::fill`] compiled for AVX-512, with the row scans inlined.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and AVX-512VL.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    unsafe fn fill_avx512(&self, s: usize, slab: &mut Slab) {
+        self.fill::<true>(s, slab);
+    }
+
+    /// Fills slab `s` with the members of its layers and their half neighbour lists.
+    #[inline(always)]
+    fn fill<const AVX512: bool>(&self, s: usize, slab: &mut Slab) {
+        let (bx, cell_start, cell_order, binned) = (self.bx, self.cell_start, self.cell_order, self.binned);
+        let [nx, ny, nz] = self.grid;
+        let [lx, _, lz] = bx.lengths();
+        let [_, wy, wz] = self.widths;
+        let (inv_wx, y_rows, layers_per_slab, range2) = (self.inv_wx, &self.y_rows, self.layers_per_slab, self.range2);
+        let (exact_shifts, offset, may_exclude, excluded) =
+            (self.exact_shifts, self.offset, self.may_exclude, &self.excluded);
+        let layer_cells = nx * ny;
+        let check_exclusions = !may_exclude.is_empty();
+        let layers = s * layers_per_slab..(s + 1) * layers_per_slab;
+        let first = cell_start[layers.start * layer_cells] as usize;
+        let last = cell_start[layers.end * layer_cells] as usize;
+        slab.members = first..last;
+        slab.offsets.clear();
+        slab.neighbours.clear();
+        slab.plain.clear();
+        slab.offsets.push(0);
+        for z in layers {
+            // Same layer: pairs stored by the particle earlier in cell order; next layer
+            // (if there are at least three): all pairs.
+            // Each plane: (layer, z shift of its image, same layer?, x shift of its image).
+            let mut planes = vec![(z, 0.0, true, 0.0)];
+            if nz >= 3 {
+                planes.push(if z == nz - 1 { (0, lz, false, offset) } else { (z + 1, 0.0, false, 0.0) });
+            }
+            for y in 0..ny {
+                for x in 0..nx {
+                    let cell = z * layer_cells + y * nx + x;
+                    for ki in cell_start[cell] as usize..cell_start[cell + 1] as usize {
+                        let i = cell_order[ki] as usize;
+                        let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
+                        let check_i = check_exclusions && may_exclude[i];
+                        let start = slab.neighbours.len();
+                        // Whether some partner was found in another image.
+                        let mut imaged = !exact_shifts;
+                        for &(zz, sz, same, sx) in &planes {
+                            // Distance from i to the plane of cells zz (0 in its own).
+                            let gz = if same { 0.0 } else { ((z + 1) as f64 * wz - pi[2]).max(0.0) };
+                            for (row_k, &(yy, sy)) in y_rows[y].iter().enumerate() {
+                                let gy = match (ny, row_k) {
+                                    (1, _) | (_, 1) => 0.0,
+                                    (_, 0) => (pi[1] - y as f64 * wy).max(0.0),
+                                    _ => ((y + 1) as f64 * wy - pi[1]).max(0.0),
+                                };
+                                let open2 = range2 - gy * gy - gz * gz;
+                                if open2 <= 0.0 {
+                                    continue;
+                                }
+                                let row = zz * layer_cells + yy * nx;
+                                let first = if same { ki + 1 } else { 0 };
+                                if exact_shifts {
+                                    // The x window [x_i − rx, x_i + rx] as cells, possibly
+                                    // wrapping around the box (at most X_SUBDIVISION away);
+                                    // floor() of numbers above −nx without a libm call.
+                                    // (A hair wider than exact, so rounding never drops a partner.)
+                                    let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
+                                    let n = nx as isize;
+                                    // Across the sheared boundary the partners' image is
+                                    // displaced by the offset: look around x_i − δ (mod Lx).
+                                    let (qx, xc) = if sx == 0.0 {
+                                        (pi[0], x as isize)
+                                    } else {
+                                        let qx = pi[0] - sx;
+                                        let qx = if qx < 0.0 { qx + lx } else { qx };
+                                        (qx, ((qx * inv_wx) as isize).min(n - 1))
+                                    };
+                                    let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
+                                    let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
+                                    let lo = lo.max(xc - X_SUBDIVISION as isize);
+                                    let hi = hi.min(xc + X_SUBDIVISION as isize);
+                                    let q = [qx, pi[1] - sy, pi[2] - sz];
+                                    let rows = RowScan { cell_start, binned, row, first, range2 };
+                                    let nbrs = &mut slab.neighbours;
+                                    let before = nbrs.len();
+                                    rows.scan::<AVX512>(nbrs, lo.max(0), hi.min(n - 1), q);
+                                    imaged |= (sx != 0.0 || sy != 0.0 || sz != 0.0) && nbrs.len() > before;
+                                    let before = nbrs.len();
+                                    if lo < 0 {
+                                        rows.scan::<AVX512>(nbrs, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
+                                    }
+                                    if hi >= n {
+                                        rows.scan::<AVX512>(nbrs, 0, hi - n, [q[0] - lx, q[1], q[2]]);
+                                    }
+                                    imaged |= nbrs.len() > before;
+                                } else {
+                                    let k0 = (cell_start[row] as usize).max(first);
+                                    let k1 = cell_start[row + nx] as usize;
+                                    for kj in k0..k1 {
+                                        let d = bx.minimum_image([
+                                            pi[0] - binned[0][kj],
+                                            pi[1] - binned[1][kj],
+                                            pi[2] - binned[2][kj],
+                                        ]);
+                                        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 {
+                                            slab.neighbours.push(kj as u32);
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                        // Translate cell-order positions to storage indices, dropping
+                        // excluded pairs.
+                        if check_i {
+                            let mut keep = start;
+                            for n in start..slab.neighbours.len() {
+                                let j = cell_order[slab.neighbours[n] as usize];
+                                if !(may_exclude[j as usize] && excluded(i, j as usize)) {
+                                    slab.neighbours[keep] = j;
+                                    keep += 1;
+                                }
+                            }
+                            slab.neighbours.truncate(keep);
+                        } else {
+                            for v in &mut slab.neighbours[start..] {
+                                *v = cell_order[*v as usize];
+                            }
+                        }
+                        slab.offsets.push(slab.neighbours.len() as u32);
+                        slab.plain.push(!imaged);
+                    }
+                }
+            }
+        }
+        // Keep the slack of the growing list bounded (memory per bead).
+        let len = slab.neighbours.len();
+        if slab.neighbours.capacity() > len + len / 4 + 1024 {
+            slab.neighbours.shrink_to(len + len / 8 + 1024);
+        }
     }
 }
 
@@ -335,7 +503,6 @@ impl NeighbourList {
         self.bin(bx, pos);
         let [nx, ny, nz] = self.grid;
         let [lx, ly, lz] = bx.lengths();
-        let layer_cells = nx * ny;
         let exact_shifts = nx > 2 * X_SUBDIVISION && ny >= 3 && nz >= 3;
         let offset = bx.shear_offset();
         let (wx, wy, wz) = (lx / nx as f64, ly / ny as f64, lz / nz as f64);
@@ -351,131 +518,31 @@ impl NeighbourList {
             })
             .collect();
         let n_slabs = self.slabs.len();
-        let layers_per_slab = nz / n_slabs;
-        let range2 = (self.cutoff + self.skin).powi(2);
-        let (cell_start, cell_order, binned) = (&self.cell_start, &self.cell_order, &self.binned);
-        let check_exclusions = !may_exclude.is_empty();
+        let plan = BuildPlan {
+            bx,
+            cell_start: &self.cell_start,
+            cell_order: &self.cell_order,
+            binned: &self.binned,
+            grid: self.grid,
+            widths: [wx, wy, wz],
+            inv_wx,
+            y_rows,
+            layers_per_slab: nz / n_slabs,
+            range2: (self.cutoff + self.skin).powi(2),
+            exact_shifts,
+            offset,
+            may_exclude,
+            excluded,
+        };
         let avx512 = crate::cpu::simd() == crate::cpu::Simd::Avx512;
         self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
-            let layers = s * layers_per_slab..(s + 1) * layers_per_slab;
-            let first = cell_start[layers.start * layer_cells] as usize;
-            let last = cell_start[layers.end * layer_cells] as usize;
-            slab.members = first..last;
-            slab.offsets.clear();
-            slab.neighbours.clear();
-            slab.plain.clear();
-            slab.offsets.push(0);
-            for z in layers {
-                // Same layer: pairs stored by the particle earlier in cell order; next layer
-                // (if there are at least three): all pairs.
-                // Each plane: (layer, z shift of its image, same layer?, x shift of its image).
-                let mut planes = vec![(z, 0.0, true, 0.0)];
-                if nz >= 3 {
-                    planes.push(if z == nz - 1 { (0, lz, false, offset) } else { (z + 1, 0.0, false, 0.0) });
-                }
-                for y in 0..ny {
-                    for x in 0..nx {
-                        let cell = z * layer_cells + y * nx + x;
-                        for ki in cell_start[cell] as usize..cell_start[cell + 1] as usize {
-                            let i = cell_order[ki] as usize;
-                            let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
-                            let check_i = check_exclusions && may_exclude[i];
-                            let start = slab.neighbours.len();
-                            // Whether some partner was found in another image.
-                            let mut imaged = !exact_shifts;
-                            for &(zz, sz, same, sx) in &planes {
-                                // Distance from i to the plane of cells zz (0 in its own).
-                                let gz = if same { 0.0 } else { ((z + 1) as f64 * wz - pi[2]).max(0.0) };
-                                for (row_k, &(yy, sy)) in y_rows[y].iter().enumerate() {
-                                    let gy = match (ny, row_k) {
-                                        (1, _) | (_, 1) => 0.0,
-                                        (_, 0) => (pi[1] - y as f64 * wy).max(0.0),
-                                        _ => ((y + 1) as f64 * wy - pi[1]).max(0.0),
-                                    };
-                                    let open2 = range2 - gy * gy - gz * gz;
-                                    if open2 <= 0.0 {
-                                        continue;
-                                    }
-                                    let row = zz * layer_cells + yy * nx;
-                                    let first = if same { ki + 1 } else { 0 };
-                                    if exact_shifts {
-                                        // The x window [x_i − rx, x_i + rx] as cells, possibly
-                                        // wrapping around the box (at most X_SUBDIVISION away);
-                                        // floor() of numbers above −nx without a libm call.
-                                        // (A hair wider than exact, so rounding never drops a partner.)
-                                        let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
-                                        let n = nx as isize;
-                                        // Across the sheared boundary the partners' image is
-                                        // displaced by the offset: look around x_i − δ (mod Lx).
-                                        let (qx, xc) = if sx == 0.0 {
-                                            (pi[0], x as isize)
-                                        } else {
-                                            let qx = pi[0] - sx;
-                                            let qx = if qx < 0.0 { qx + lx } else { qx };
-                                            (qx, ((qx * inv_wx) as isize).min(n - 1))
-                                        };
-                                        let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
-                                        let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
-                                        let lo = lo.max(xc - X_SUBDIVISION as isize);
-                                        let hi = hi.min(xc + X_SUBDIVISION as isize);
-                                        let q = [qx, pi[1] - sy, pi[2] - sz];
-                                        let rows = RowScan { cell_start, binned, row, first, range2, avx512 };
-                                        let nbrs = &mut slab.neighbours;
-                                        let before = nbrs.len();
-                                        rows.scan(nbrs, lo.max(0), hi.min(n - 1), q);
-                                        imaged |= (sx != 0.0 || sy != 0.0 || sz != 0.0) && nbrs.len() > before;
-                                        let before = nbrs.len();
-                                        if lo < 0 {
-                                            rows.scan(nbrs, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
-                                        }
-                                        if hi >= n {
-                                            rows.scan(nbrs, 0, hi - n, [q[0] - lx, q[1], q[2]]);
-                                        }
-                                        imaged |= nbrs.len() > before;
-                                    } else {
-                                        let k0 = (cell_start[row] as usize).max(first);
-                                        let k1 = cell_start[row + nx] as usize;
-                                        for kj in k0..k1 {
-                                            let d = bx.minimum_image([
-                                                pi[0] - binned[0][kj],
-                                                pi[1] - binned[1][kj],
-                                                pi[2] - binned[2][kj],
-                                            ]);
-                                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 {
-                                                slab.neighbours.push(kj as u32);
-                                            }
-                                        }
-                                    }
-                                }
-                            }
-                            // Translate cell-order positions to storage indices, dropping
-                            // excluded pairs.
-                            if check_i {
-                                let mut keep = start;
-                                for n in start..slab.neighbours.len() {
-                                    let j = cell_order[slab.neighbours[n] as usize];
-                                    if !(may_exclude[j as usize] && excluded(i, j as usize)) {
-                                        slab.neighbours[keep] = j;
-                                        keep += 1;
-                                    }
-                                }
-                                slab.neighbours.truncate(keep);
-                            } else {
-                                for v in &mut slab.neighbours[start..] {
-                                    *v = cell_order[*v as usize];
-                                }
-                            }
-                            slab.offsets.push(slab.neighbours.len() as u32);
-                            slab.plain.push(!imaged);
-                        }
-                    }
-                }
+            #[cfg(target_arch = "x86_64")]
+            if avx512 {
+                // SAFETY: the CPU has AVX-512 F and VL (detected).
+                unsafe { plan.fill_avx512(s, slab) };
+                return;
             }
-            // Keep the slack of the growing list bounded (memory per bead).
-            let len = slab.neighbours.len();
-            if slab.neighbours.capacity() > len + len / 4 + 1024 {
-                slab.neighbours.shrink_to(len + len / 8 + 1024);
-            }
+            plan.fill::<false>(s, slab);
         });
         self.pos_at_build.resize(pos.len(), [0.0; 3]);
         self.pos_at_build.par_iter_mut().zip(pos.par_iter()).with_min_len(4096).for_each(|(a, p)| *a = *p);
