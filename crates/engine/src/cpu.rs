@@ -13,7 +13,7 @@ pub enum Simd {
     Portable,
     /// AVX2 (256-bit integer lanes for the pair noise).
     Avx2,
-    /// AVX-512 F, VL and DQ (masked gathers, compress-stores, 8 f64 lanes).
+    /// AVX-512 F, VL and DQ with BMI2 and POPCNT (masked gathers, compresses, 8 f64 lanes).
     Avx512,
 }
 
@@ -36,6 +36,8 @@ pub(crate) fn detected() -> Simd {
         && std::is_x86_feature_detected!("avx512vl")
         && std::is_x86_feature_detected!("avx512dq")
         && std::is_x86_feature_detected!("avx2")
+        && std::is_x86_feature_detected!("bmi2")
+        && std::is_x86_feature_detected!("popcnt")
     {
         Simd::Avx512
     } else if std::is_x86_feature_detected!("avx2") {

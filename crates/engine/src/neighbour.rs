@@ -79,7 +79,7 @@ fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f6
 /// # Safety
 /// The CPU must support AVX-512F and AVX-512VL.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl")]
+#[target_feature(enable = "avx512f,avx512vl,bmi2,popcnt")]
 #[inline]
 unsafe fn push_within_avx512(
     out: &mut Vec<u32>,
@@ -100,15 +100,19 @@ unsafe fn push_within_avx512(
     let mut m = 0;
     let (qx, qy, qz, r2) = (_mm512_set1_pd(q[0]), _mm512_set1_pd(q[1]), _mm512_set1_pd(q[2]), _mm512_set1_pd(range2));
     let mut idx = _mm256_add_epi32(_mm256_set1_epi32(k0 as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    // Two vectors unconditionally when they hold the row (most rows): a loop exit that
+    // depends on the row's length is mispredicted often.
+    let rounds = if n <= 16 { 2 } else { n.div_ceil(8) };
     let mut c = 0;
-    while c < n {
-        let lanes: __mmask8 = if n - c >= 8 { 0xff } else { (1u8 << (n - c)) - 1 };
-        // SAFETY: the masked loads touch only elements c..c + 8 that lie below n; the store
-        // writes 8 entries from base + m with m ≤ c < n, within the n + 8 reserved above.
+    for _ in 0..rounds {
+        let lanes = _bzhi_u32(0xff, n.saturating_sub(c).min(8) as u32) as __mmask8;
+        // SAFETY: the masked loads touch only elements c..c + 8 that lie below n (none when
+        // c ≥ n); the store writes 8 entries from base + m with m ≤ n, within the n + 8
+        // reserved above.
         unsafe {
-            let dx = _mm512_sub_pd(qx, _mm512_maskz_loadu_pd(lanes, xs.as_ptr().add(c)));
-            let dy = _mm512_sub_pd(qy, _mm512_maskz_loadu_pd(lanes, ys.as_ptr().add(c)));
-            let dz = _mm512_sub_pd(qz, _mm512_maskz_loadu_pd(lanes, zs.as_ptr().add(c)));
+            let dx = _mm512_sub_pd(qx, _mm512_maskz_loadu_pd(lanes, xs.as_ptr().wrapping_add(c)));
+            let dy = _mm512_sub_pd(qy, _mm512_maskz_loadu_pd(lanes, ys.as_ptr().wrapping_add(c)));
+            let dz = _mm512_sub_pd(qz, _mm512_maskz_loadu_pd(lanes, zs.as_ptr().wrapping_add(c)));
             let d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
             let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, d2, r2);
             _mm256_storeu_si256(dst.add(m).cast(), _mm256_maskz_compress_epi32(keep, idx));
@@ -196,6 +200,7 @@ struct BuildPlan<'a, F> {
     bx: &'a PeriodicBox,
     cell_start: &'a [u32],
     cell_order: &'a [u32],
+    cell_of: &'a [u32],
     binned: &'a [Vec<f64>; 3],
     grid: [usize; 3],
     widths: [f64; 3],
@@ -216,7 +221,7 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
     /// # Safety
     /// The CPU must support AVX-512F and AVX-512VL.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl")]
+    #[target_feature(enable = "avx512f,avx512vl,bmi2,popcnt")]
     unsafe fn fill_avx512(&self, s: usize, slab: &mut Slab) {
         self.fill::<true>(s, slab);
     }
@@ -250,10 +255,13 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
                 planes.push(if z == nz - 1 { (0, lz, false, offset) } else { (z + 1, 0.0, false, 0.0) });
             }
             for y in 0..ny {
-                for x in 0..nx {
-                    let cell = z * layer_cells + y * nx + x;
-                    for ki in cell_start[cell] as usize..cell_start[cell + 1] as usize {
+                // The particles of the row in cell order (one loop, not one per cell: cells
+                // hold one or two particles, and a loop per cell costs a mispredicted exit).
+                let row_first = z * layer_cells + y * nx;
+                {
+                    for ki in cell_start[row_first] as usize..cell_start[row_first + nx] as usize {
                         let i = cell_order[ki] as usize;
+                        let x = self.cell_of[i] as usize - row_first;
                         let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
                         let check_i = check_exclusions && may_exclude[i];
                         let start = slab.neighbours.len();
@@ -522,6 +530,7 @@ impl NeighbourList {
             bx,
             cell_start: &self.cell_start,
             cell_order: &self.cell_order,
+            cell_of: &self.cell_of,
             binned: &self.binned,
             grid: self.grid,
             widths: [wx, wy, wz],

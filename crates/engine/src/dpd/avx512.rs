@@ -60,7 +60,7 @@ impl Scratch {
 /// # Safety
 /// The CPU must support AVX-512 F, VL and DQ. `compute` must have checked what the portable
 /// kernel relies on (lengths, neighbour and type indices in range), and 3 N < 2³¹.
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,bmi2,popcnt")]
 pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     dpd: &DpdForce,
     nl: &NeighbourList,
@@ -106,14 +106,19 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
             let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
             let plain = slab.plain[k];
             let start = m;
-            for c in (0..nbrs.len()).step_by(W) {
-                let rest = nbrs.len() - c;
-                let lanes: __mmask8 = if rest >= W { 0xff } else { (1u8 << rest) - 1 };
-                // SAFETY: the masked load reads neighbours c.. below nbrs.len(); the gathers
-                // read (masked) positions of neighbours, below N; the stores write W lanes
-                // from m < BATCH + (neighbours of i so far), within the scratch.
+            // Two vectors unconditionally when they hold all candidates (most particles): a
+            // loop exit that depends on the candidate count is mispredicted often.
+            let chunks = if nbrs.len() <= 2 * W { 2 } else { nbrs.len().div_ceil(W) };
+            for ch in 0..chunks {
+                let c = ch * W;
+                let rest = nbrs.len().saturating_sub(c).min(W);
+                let lanes: __mmask8 = _bzhi_u32(0xff, rest as u32) as u8;
+                // SAFETY: the masked load reads neighbours c.. below nbrs.len() (none when
+                // c ≥ nbrs.len()); the gathers read (masked) positions of neighbours, below N;
+                // the stores write W lanes from m < BATCH + (neighbours of i so far), within
+                // the scratch.
                 unsafe {
-                    let jv = _mm256_maskz_loadu_epi32(lanes, nbrs.as_ptr().add(c).cast());
+                    let jv = _mm256_maskz_loadu_epi32(lanes, nbrs.as_ptr().wrapping_add(c).cast());
                     let j3 = _mm256_add_epi32(_mm256_add_epi32(jv, jv), jv);
                     let pj = [
                         _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, pos),
