@@ -125,25 +125,31 @@ unsafe fn push_within_avx512(
     unsafe { out.set_len(base + m) };
 }
 
-/// One row of cells (fixed y and z) seen from one particle.
+/// The binned particles, scanned row by row for the partners of one particle.
 struct RowScan<'a> {
     cell_start: &'a [u32],
     binned: &'a [Vec<f64>; 3],
-    row: usize,
-    first: usize,
     range2: f64,
 }
 
 impl RowScan<'_> {
-    /// Appends the particles of cells `c0..=c1` of the row (from cell-order position
-    /// `first` on) that lie within the range of `q`.
+    /// Appends the particles of cells `c0..=c1` of the row whose first cell is `row` (from
+    /// cell-order position `from` on) that lie within the range of `q`.
     #[inline(always)]
-    fn scan<const AVX512: bool>(&self, out: &mut Vec<u32>, c0: isize, c1: isize, q: [f64; 3]) {
+    fn cells<const AVX512: bool>(
+        &self,
+        out: &mut Vec<u32>,
+        row: usize,
+        from: usize,
+        c0: isize,
+        c1: isize,
+        q: [f64; 3],
+    ) {
         if c1 < c0 {
             return;
         }
-        let k0 = (self.cell_start[self.row + c0 as usize] as usize).max(self.first);
-        let k1 = self.cell_start[self.row + c1 as usize + 1] as usize;
+        let k0 = (self.cell_start[row + c0 as usize] as usize).max(from);
+        let k1 = self.cell_start[row + c1 as usize + 1] as usize;
         if k0 < k1 {
             let b = self.binned;
             let (xs, ys, zs) = (&b[0][k0..k1], &b[1][k0..k1], &b[2][k0..k1]);
@@ -226,19 +232,43 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
         self.fill::<true>(s, slab);
     }
 
+    /// The rows of cells that particles of row (y, z) meet, with the image shifts of each.
+    fn targets(&self, z: usize, y: usize) -> Vec<Target> {
+        let [nx, ny, nz] = self.grid;
+        let [_, _, lz] = self.bx.lengths();
+        let layer_cells = nx * ny;
+        // Same layer: pairs stored by the particle earlier in cell order; next layer (if there
+        // are at least three): all pairs.
+        let mut planes = vec![(z, 0.0, true, 0.0)];
+        if nz >= 3 {
+            planes.push(if z == nz - 1 { (0, lz, false, self.offset) } else { (z + 1, 0.0, false, 0.0) });
+        }
+        let mut out = Vec::with_capacity(6);
+        for &(zz, sz, same, sx) in &planes {
+            for (row_k, &(yy, sy)) in self.y_rows[y].iter().enumerate() {
+                let gap = match (ny, row_k) {
+                    (1, _) | (_, 1) => Gap::None,
+                    (_, 0) => Gap::Below,
+                    _ => Gap::Above,
+                };
+                out.push(Target { row: zz * layer_cells + yy * nx, shift: [sx, sy, sz], same, gap });
+            }
+        }
+        out
+    }
+
     /// Fills slab `s` with the members of its layers and their half neighbour lists.
     #[inline(always)]
     fn fill<const AVX512: bool>(&self, s: usize, slab: &mut Slab) {
         let (bx, cell_start, cell_order, binned) = (self.bx, self.cell_start, self.cell_order, self.binned);
-        let [nx, ny, nz] = self.grid;
-        let [lx, _, lz] = bx.lengths();
+        let [nx, ny, _] = self.grid;
+        let [lx, _, _] = bx.lengths();
         let [_, wy, wz] = self.widths;
-        let (inv_wx, y_rows, layers_per_slab, range2) = (self.inv_wx, &self.y_rows, self.layers_per_slab, self.range2);
-        let (exact_shifts, offset, may_exclude, excluded) =
-            (self.exact_shifts, self.offset, self.may_exclude, &self.excluded);
+        let (inv_wx, range2, exact_shifts, may_exclude) =
+            (self.inv_wx, self.range2, self.exact_shifts, self.may_exclude);
         let layer_cells = nx * ny;
         let check_exclusions = !may_exclude.is_empty();
-        let layers = s * layers_per_slab..(s + 1) * layers_per_slab;
+        let layers = s * self.layers_per_slab..(s + 1) * self.layers_per_slab;
         let first = cell_start[layers.start * layer_cells] as usize;
         let last = cell_start[layers.end * layer_cells] as usize;
         slab.members = first..last;
@@ -246,112 +276,105 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
         slab.neighbours.clear();
         slab.plain.clear();
         slab.offsets.push(0);
+        let n = nx as isize;
+        let scan = RowScan { cell_start, binned, range2 };
         for z in layers {
-            // Same layer: pairs stored by the particle earlier in cell order; next layer
-            // (if there are at least three): all pairs.
-            // Each plane: (layer, z shift of its image, same layer?, x shift of its image).
-            let mut planes = vec![(z, 0.0, true, 0.0)];
-            if nz >= 3 {
-                planes.push(if z == nz - 1 { (0, lz, false, offset) } else { (z + 1, 0.0, false, 0.0) });
-            }
             for y in 0..ny {
+                let targets = self.targets(z, y);
                 // The particles of the row in cell order (one loop, not one per cell: cells
                 // hold one or two particles, and a loop per cell costs a mispredicted exit).
                 let row_first = z * layer_cells + y * nx;
-                {
-                    for ki in cell_start[row_first] as usize..cell_start[row_first + nx] as usize {
-                        let i = cell_order[ki] as usize;
-                        let x = self.cell_of[i] as usize - row_first;
-                        let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
-                        let check_i = check_exclusions && may_exclude[i];
-                        let start = slab.neighbours.len();
-                        // Whether some partner was found in another image.
-                        let mut imaged = !exact_shifts;
-                        for &(zz, sz, same, sx) in &planes {
-                            // Distance from i to the plane of cells zz (0 in its own).
-                            let gz = if same { 0.0 } else { ((z + 1) as f64 * wz - pi[2]).max(0.0) };
-                            for (row_k, &(yy, sy)) in y_rows[y].iter().enumerate() {
-                                let gy = match (ny, row_k) {
-                                    (1, _) | (_, 1) => 0.0,
-                                    (_, 0) => (pi[1] - y as f64 * wy).max(0.0),
-                                    _ => ((y + 1) as f64 * wy - pi[1]).max(0.0),
-                                };
-                                let open2 = range2 - gy * gy - gz * gz;
-                                if open2 <= 0.0 {
-                                    continue;
-                                }
-                                let row = zz * layer_cells + yy * nx;
-                                let first = if same { ki + 1 } else { 0 };
-                                if exact_shifts {
-                                    // The x window [x_i − rx, x_i + rx] as cells, possibly
-                                    // wrapping around the box (at most X_SUBDIVISION away);
-                                    // floor() of numbers above −nx without a libm call.
-                                    // (A hair wider than exact, so rounding never drops a partner.)
-                                    let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
-                                    let n = nx as isize;
-                                    // Across the sheared boundary the partners' image is
-                                    // displaced by the offset: look around x_i − δ (mod Lx).
-                                    let (qx, xc) = if sx == 0.0 {
-                                        (pi[0], x as isize)
-                                    } else {
-                                        let qx = pi[0] - sx;
-                                        let qx = if qx < 0.0 { qx + lx } else { qx };
-                                        (qx, ((qx * inv_wx) as isize).min(n - 1))
-                                    };
-                                    let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
-                                    let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
-                                    let lo = lo.max(xc - X_SUBDIVISION as isize);
-                                    let hi = hi.min(xc + X_SUBDIVISION as isize);
-                                    let q = [qx, pi[1] - sy, pi[2] - sz];
-                                    let rows = RowScan { cell_start, binned, row, first, range2 };
-                                    let nbrs = &mut slab.neighbours;
-                                    let before = nbrs.len();
-                                    rows.scan::<AVX512>(nbrs, lo.max(0), hi.min(n - 1), q);
-                                    imaged |= (sx != 0.0 || sy != 0.0 || sz != 0.0) && nbrs.len() > before;
-                                    let before = nbrs.len();
-                                    if lo < 0 {
-                                        rows.scan::<AVX512>(nbrs, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
-                                    }
-                                    if hi >= n {
-                                        rows.scan::<AVX512>(nbrs, 0, hi - n, [q[0] - lx, q[1], q[2]]);
-                                    }
-                                    imaged |= nbrs.len() > before;
-                                } else {
-                                    let k0 = (cell_start[row] as usize).max(first);
-                                    let k1 = cell_start[row + nx] as usize;
-                                    for kj in k0..k1 {
-                                        let d = bx.minimum_image([
-                                            pi[0] - binned[0][kj],
-                                            pi[1] - binned[1][kj],
-                                            pi[2] - binned[2][kj],
-                                        ]);
-                                        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 {
-                                            slab.neighbours.push(kj as u32);
-                                        }
-                                    }
-                                }
-                            }
+                for ki in cell_start[row_first] as usize..cell_start[row_first + nx] as usize {
+                    let i = cell_order[ki] as usize;
+                    let x = self.cell_of[i] as isize - row_first as isize;
+                    let pi = [binned[0][ki], binned[1][ki], binned[2][ki]];
+                    // Squared distances from i to the rows below and above it and to the next
+                    // layer of cells.
+                    let below = (pi[1] - y as f64 * wy).max(0.0);
+                    let above = ((y + 1) as f64 * wy - pi[1]).max(0.0);
+                    let next = ((z + 1) as f64 * wz - pi[2]).max(0.0);
+                    let start = slab.neighbours.len();
+                    // Whether some partner was found in another image.
+                    let mut imaged = !exact_shifts;
+                    for t in &targets {
+                        let gy = match t.gap {
+                            Gap::None => 0.0,
+                            Gap::Below => below,
+                            Gap::Above => above,
+                        };
+                        let gz = if t.same { 0.0 } else { next };
+                        let open2 = range2 - gy * gy - gz * gz;
+                        if open2 <= 0.0 {
+                            continue;
                         }
-                        // Translate cell-order positions to storage indices, dropping
-                        // excluded pairs.
-                        if check_i {
-                            let mut keep = start;
-                            for n in start..slab.neighbours.len() {
-                                let j = cell_order[slab.neighbours[n] as usize];
-                                if !(may_exclude[j as usize] && excluded(i, j as usize)) {
-                                    slab.neighbours[keep] = j;
-                                    keep += 1;
-                                }
+                        let from = if t.same { ki + 1 } else { 0 };
+                        let [sx, sy, sz] = t.shift;
+                        let nbrs = &mut slab.neighbours;
+                        if exact_shifts {
+                            // The x window [x_i − rx, x_i + rx] as cells, possibly wrapping
+                            // around the box (at most X_SUBDIVISION away); floor() of numbers
+                            // above −nx without a libm call. (A hair wider than exact, so
+                            // rounding never drops a partner.)
+                            let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
+                            // Across the sheared boundary the partners' image is displaced by
+                            // the offset: look around x_i − δ (mod Lx).
+                            let (qx, xc) = if sx == 0.0 {
+                                (pi[0], x)
+                            } else {
+                                let qx = pi[0] - sx;
+                                let qx = if qx < 0.0 { qx + lx } else { qx };
+                                (qx, ((qx * inv_wx) as isize).min(n - 1))
+                            };
+                            let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
+                            let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
+                            let lo = lo.max(xc - X_SUBDIVISION as isize);
+                            let hi = hi.min(xc + X_SUBDIVISION as isize);
+                            let q = [qx, pi[1] - sy, pi[2] - sz];
+                            let before = nbrs.len();
+                            scan.cells::<AVX512>(nbrs, t.row, from, lo.max(0), hi.min(n - 1), q);
+                            imaged |= (sx != 0.0 || sy != 0.0 || sz != 0.0) && nbrs.len() > before;
+                            let before = nbrs.len();
+                            if lo < 0 {
+                                scan.cells::<AVX512>(nbrs, t.row, from, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
                             }
-                            slab.neighbours.truncate(keep);
+                            if hi >= n {
+                                scan.cells::<AVX512>(nbrs, t.row, from, 0, hi - n, [q[0] - lx, q[1], q[2]]);
+                            }
+                            imaged |= nbrs.len() > before;
                         } else {
-                            for v in &mut slab.neighbours[start..] {
-                                *v = cell_order[*v as usize];
+                            let k0 = (cell_start[t.row] as usize).max(from);
+                            let k1 = cell_start[t.row + nx] as usize;
+                            for kj in k0..k1 {
+                                let d = bx.minimum_image([
+                                    pi[0] - binned[0][kj],
+                                    pi[1] - binned[1][kj],
+                                    pi[2] - binned[2][kj],
+                                ]);
+                                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < range2 {
+                                    nbrs.push(kj as u32);
+                                }
                             }
                         }
-                        slab.offsets.push(slab.neighbours.len() as u32);
-                        slab.plain.push(!imaged);
                     }
+                    // Translate cell-order positions to storage indices, dropping excluded
+                    // pairs.
+                    if check_exclusions && may_exclude[i] {
+                        let mut keep = start;
+                        for n in start..slab.neighbours.len() {
+                            let j = cell_order[slab.neighbours[n] as usize];
+                            if !(may_exclude[j as usize] && (self.excluded)(i, j as usize)) {
+                                slab.neighbours[keep] = j;
+                                keep += 1;
+                            }
+                        }
+                        slab.neighbours.truncate(keep);
+                    } else {
+                        for v in &mut slab.neighbours[start..] {
+                            *v = cell_order[*v as usize];
+                        }
+                    }
+                    slab.offsets.push(slab.neighbours.len() as u32);
+                    slab.plain.push(!imaged);
                 }
             }
         }
@@ -361,6 +384,29 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
             slab.neighbours.shrink_to(len + len / 8 + 1024);
         }
     }
+}
+
+/// A row of cells that the particles of another row meet.
+struct Target {
+    /// Index of the row's first cell.
+    row: usize,
+    /// Shift (x, y, z) of the row's image that the particles meet.
+    shift: [f64; 3],
+    /// Whether the row lies in the particles' own layer (then only later particles count).
+    same: bool,
+    /// Which gap in y separates the particles from the row.
+    gap: Gap,
+}
+
+/// The gap in y between a particle and a row of cells.
+#[derive(Clone, Copy)]
+enum Gap {
+    /// The particle's own row (or a single row in y).
+    None,
+    /// The row below.
+    Below,
+    /// The row above.
+    Above,
 }
 
 impl NeighbourList {
