@@ -165,6 +165,14 @@ impl RowScan<'_> {
     }
 }
 
+/// Chunks of particles counted in parallel when binning.
+const COUNTING_CHUNKS: usize = 8;
+
+/// Raw pointer to the cell order, written in parallel at distinct slots.
+struct SharedSlots(*mut u32);
+unsafe impl Sync for SharedSlots {}
+unsafe impl Send for SharedSlots {}
+
 /// Cells per pair range along x.
 const X_SUBDIVISION: usize = 4;
 
@@ -520,22 +528,45 @@ impl NeighbourList {
             }
             *c = ((idx[2] * grid[1] + idx[1]) * grid[0] + idx[0]) as u32;
         });
-        // Counting sort by cell.
+        // Stable counting sort by cell, in parallel over contiguous chunks of particles: each
+        // chunk counts its cells, the slots of chunk c in cell k follow those of the chunks
+        // before it, so the order is that of a serial stable sort whatever the chunking.
+        let n = pos.len();
+        let chunk = n.div_ceil(COUNTING_CHUNKS).max(4096);
+        let cell_of = &self.cell_of;
+        let mut counts: Vec<Vec<u32>> = cell_of
+            .par_chunks(chunk)
+            .map(|part| {
+                let mut h = vec![0u32; n_cells];
+                for &c in part {
+                    h[c as usize] += 1;
+                }
+                h
+            })
+            .collect();
         self.cell_start.clear();
         self.cell_start.resize(n_cells + 1, 0);
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
-        }
+        let mut total = 0u32;
         for c in 0..n_cells {
-            self.cell_start[c + 1] += self.cell_start[c];
+            self.cell_start[c] = total;
+            for h in counts.iter_mut() {
+                let k = h[c];
+                h[c] = total;
+                total += k;
+            }
         }
-        self.cell_order.resize(pos.len(), 0);
-        let mut fill = self.cell_start.clone();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut fill[c as usize];
-            self.cell_order[*slot as usize] = i as u32;
-            *slot += 1;
-        }
+        self.cell_start[n_cells] = total;
+        self.cell_order.resize(n, 0);
+        let out = &SharedSlots(self.cell_order.as_mut_ptr());
+        cell_of.par_chunks(chunk).zip(counts.par_iter_mut()).enumerate().for_each(|(part_k, (part, next))| {
+            for (k, &c) in part.iter().enumerate() {
+                let slot = &mut next[c as usize];
+                // SAFETY: the slots handed out are a permutation of 0..n (the prefix sums
+                // above), so every write goes to its own element of cell_order.
+                unsafe { *out.0.add(*slot as usize) = (part_k * chunk + k) as u32 };
+                *slot += 1;
+            }
+        });
         let order = &self.cell_order;
         for (k, b) in self.binned.iter_mut().enumerate() {
             b.resize(pos.len(), 0.0);
