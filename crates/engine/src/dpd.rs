@@ -48,6 +48,45 @@ pub struct PairTally {
     pub random: Sym3,
 }
 
+/// A [`PairTally`] kept in [`LANES`] partial sums, pair n of a batch going to lane n mod
+/// LANES: the SIMD kernels add whole vectors, and every path sums in the same order.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+struct LaneTally {
+    energy: [f64; LANES],
+    /// xx, yy, zz, xy, xz, yz of the conservative, dissipative and random virials.
+    virial: [[[f64; LANES]; 6]; 3],
+}
+
+impl LaneTally {
+    /// Adds pair n's energy `e` and its virials s·d ⊗ d for s in `parts` (fc, fd, fr over r).
+    #[inline(always)]
+    fn add(&mut self, n: usize, d: [f64; 3], parts: [f64; 3], e: f64) {
+        let l = n % LANES;
+        self.energy[l] += e;
+        for (v, s) in self.virial.iter_mut().zip(parts) {
+            v[0][l] += s * d[0] * d[0];
+            v[1][l] += s * d[1] * d[1];
+            v[2][l] += s * d[2] * d[2];
+            v[3][l] += s * d[0] * d[1];
+            v[4][l] += s * d[0] * d[2];
+            v[5][l] += s * d[1] * d[2];
+        }
+    }
+
+    /// The lanes summed in lane order.
+    fn total(&self) -> PairTally {
+        let sum = |x: &[f64; LANES]| x.iter().fold(0.0, |a, b| a + b);
+        let sym = |v: &[[f64; LANES]; 6]| Sym3(std::array::from_fn(|k| sum(&v[k])));
+        PairTally {
+            energy: sum(&self.energy),
+            conservative: sym(&self.virial[0]),
+            dissipative: sym(&self.virial[1]),
+            random: sym(&self.virial[2]),
+        }
+    }
+}
+
 impl PairTally {
     fn add(&mut self, o: &PairTally) {
         self.energy += o.energy;
@@ -252,7 +291,7 @@ impl DpdForce {
         let u_shear = inp.bx.shear_velocity();
         let nt = self.n_types;
         let order = &nl.cell_order()[slab.members.clone()];
-        let mut tally = PairTally::default();
+        let mut lanes = LaneTally::default();
         let f = shared.0;
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
         // A batch stops growing once it holds BATCH pairs; its last particle may add up to
@@ -367,7 +406,8 @@ impl DpdForce {
                 fds[n] = -gg[n] * w * w * ev[n] * inv_r * inv_r;
                 frs[n] = ss[n] * w * th[n] * inv_sqrt_dt * inv_r;
                 if MEASURE {
-                    tally.energy += 0.5 * aa[n] * rc * w * w;
+                    let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
+                    lanes.add(n, d, [fcs[n], fds[n], frs[n]], 0.5 * aa[n] * rc * w * w);
                 }
             }
             // Pass 4: accumulation on each i and scatter to its partners.
@@ -390,12 +430,6 @@ impl DpdForce {
                         fj[1] -= fv[1];
                         fj[2] -= fv[2];
                     }
-                    if MEASURE {
-                        let d = [dx[n], dy[n], dz[n]];
-                        tally.conservative.add_outer(d, fcs[n]);
-                        tally.dissipative.add_outer(d, fds[n]);
-                        tally.random.add_outer(d, frs[n]);
-                    }
                 }
                 // SAFETY: i belongs to this slab.
                 unsafe {
@@ -407,7 +441,7 @@ impl DpdForce {
                 first = end;
             }
         }
-        tally
+        lanes.total()
     }
 }
 

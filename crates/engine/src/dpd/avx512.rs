@@ -8,7 +8,7 @@
 //! does. Every floating-point operation is the portable one, in the same order and without
 //! fused multiply-adds, so the forces are the same to the last bit (a test checks it).
 
-use super::{BATCH, DpdForce, PairInputs, PairTally, SharedForces};
+use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces};
 use crate::neighbour::{NeighbourList, Slab};
 use crate::noise::pair_noise_x8;
 use std::arch::x86_64::*;
@@ -27,11 +27,6 @@ struct Scratch {
     d: [Vec<f64>; 3],
     r2: Vec<f64>,
     f: [Vec<f64>; 3],
-    /// Conservative, dissipative and random force over r, and the pair energy (measured steps).
-    fc: Vec<f64>,
-    fd: Vec<f64>,
-    fr: Vec<f64>,
-    energy: Vec<f64>,
 }
 
 impl Scratch {
@@ -46,10 +41,6 @@ impl Scratch {
             d: [z(), z(), z()],
             r2: z(),
             f: [z(), z(), z()],
-            fc: z(),
-            fd: z(),
-            fr: z(),
-            energy: z(),
         }
     }
 }
@@ -80,7 +71,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     let u_shear = _mm512_set1_pd(inp.bx.shear_velocity());
     let nt = dpd.n_types as u32;
     let order = &nl.cell_order()[slab.members.clone()];
-    let mut tally = PairTally::default();
+    let mut lanes_tally = LaneTally::default();
     let f = shared.0;
     let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
     // A batch stops growing once it holds BATCH pairs; its last particle may add up to
@@ -217,11 +208,21 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
                     _mm512_storeu_pd(sc.f[c].as_mut_ptr().add(n), _mm512_mul_pd(sum, d[c]));
                 }
                 if MEASURE {
-                    _mm512_storeu_pd(sc.fc.as_mut_ptr().add(n), fc);
-                    _mm512_storeu_pd(sc.fd.as_mut_ptr().add(n), fd);
-                    _mm512_storeu_pd(sc.fr.as_mut_ptr().add(n), fr);
+                    // Lane l of the tally takes the pairs n ≡ l (mod W), as the portable kernel's.
                     let e = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(half, a), rc_v), w), w);
-                    _mm512_storeu_pd(sc.energy.as_mut_ptr().add(n), e);
+                    let acc = lanes_tally.energy.as_mut_ptr();
+                    _mm512_storeu_pd(acc, _mm512_mask_add_pd(_mm512_loadu_pd(acc), lanes, _mm512_loadu_pd(acc), e));
+                    for (v, s) in lanes_tally.virial.iter_mut().zip([fc, fd, fr]) {
+                        let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+                        for (acc, (p, q)) in v.iter_mut().zip(pairs) {
+                            let term = _mm512_mul_pd(_mm512_mul_pd(s, d[p]), d[q]);
+                            let acc = acc.as_mut_ptr();
+                            _mm512_storeu_pd(
+                                acc,
+                                _mm512_mask_add_pd(_mm512_loadu_pd(acc), lanes, _mm512_loadu_pd(acc), term),
+                            );
+                        }
+                    }
                 }
             }
         }
@@ -243,13 +244,6 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
                     fj[1] -= fv[1];
                     fj[2] -= fv[2];
                 }
-                if MEASURE {
-                    let d = [sc.d[0][n], sc.d[1][n], sc.d[2][n]];
-                    tally.energy += sc.energy[n];
-                    tally.conservative.add_outer(d, sc.fc[n]);
-                    tally.dissipative.add_outer(d, sc.fd[n]);
-                    tally.random.add_outer(d, sc.fr[n]);
-                }
             }
             // SAFETY: i belongs to this slab.
             unsafe {
@@ -261,5 +255,5 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
             first = end;
         }
     }
-    tally
+    lanes_tally.total()
 }
