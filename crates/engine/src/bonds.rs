@@ -8,7 +8,46 @@ use crate::error::EngineError;
 use crate::particles::Particles;
 use crate::pbc::PeriodicBox;
 use crate::tensor::Sym3;
+use rayon::prelude::*;
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// One bond's contribution, computed in parallel and added in list order.
+struct BondForce {
+    i: u32,
+    j: u32,
+    /// Separation r_i − r_j (minimum image).
+    d: [f64; 3],
+    /// Force on i over the separation: F_i = s d.
+    s: f64,
+    energy: f64,
+}
+
+/// Hashes the tag pairs that key the bond slots: the keys are small integers, not chosen by
+/// an adversary, so a multiply-and-mix is enough (the standard SipHash costs more than the
+/// lookups it serves in the neighbour-list exclusions).
+#[derive(Clone, Copy, Debug, Default)]
+struct TagPairHasher(u64);
+
+impl Hasher for TagPairHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u32(u32::from(b));
+        }
+    }
+
+    fn write_u32(&mut self, x: u32) {
+        self.0 = (self.0.rotate_left(32) ^ u64::from(x)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+
+    fn finish(&self) -> u64 {
+        // The splitmix64 finaliser, so that both the high and the low bits are mixed.
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
 
 /// Coefficients of one bond type.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,7 +83,7 @@ pub struct BondTally {
 pub struct Bonds {
     types: Vec<BondType>,
     list: Vec<Bond>,
-    slot: HashMap<(u32, u32), u32>,
+    slot: HashMap<(u32, u32), u32, BuildHasherDefault<TagPairHasher>>,
     per_tag: Vec<u16>,
     generation: u64,
 }
@@ -160,20 +199,32 @@ impl Bonds {
     pub fn compute(&self, bx: &PeriodicBox, p: &Particles, force: &mut [[f64; 3]]) -> BondTally {
         let nt = self.types.len();
         let mut tally = BondTally { energy: vec![0.0; nt], virial: vec![Sym3::default(); nt] };
-        for bond in &self.list {
-            let (i, j) = (p.index_of(bond.a), p.index_of(bond.b));
-            let ty = self.types[bond.kind as usize];
-            let (pi, pj) = (p.pos[i], p.pos[j]);
-            let d = bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
-            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            let stretch = l - ty.l0;
-            // F_i = −2K (l − l0) d/l.
-            let s = if l > 0.0 { -2.0 * ty.k * stretch / l } else { 0.0 };
+        // Each bond's separation and force in parallel (the particle lookups are the cost),
+        // then the forces and tallies added in list order, so the sums do not depend on the
+        // number of threads.
+        let each: Vec<BondForce> = self
+            .list
+            .par_iter()
+            .with_min_len(1024)
+            .map(|bond| {
+                let (i, j) = (p.index_of(bond.a), p.index_of(bond.b));
+                let ty = self.types[bond.kind as usize];
+                let (pi, pj) = (p.pos[i], p.pos[j]);
+                let d = bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+                let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let stretch = l - ty.l0;
+                // F_i = −2K (l − l0) d/l.
+                let s = if l > 0.0 { -2.0 * ty.k * stretch / l } else { 0.0 };
+                BondForce { i: i as u32, j: j as u32, d, s, energy: ty.k * stretch * stretch }
+            })
+            .collect();
+        for (b, bond) in each.iter().zip(&self.list) {
+            let (i, j, d, s) = (b.i as usize, b.j as usize, b.d, b.s);
             for c in 0..3 {
                 force[i][c] += s * d[c];
                 force[j][c] -= s * d[c];
             }
-            tally.energy[bond.kind as usize] += ty.k * stretch * stretch;
+            tally.energy[bond.kind as usize] += b.energy;
             tally.virial[bond.kind as usize].add_outer(d, s);
         }
         tally
