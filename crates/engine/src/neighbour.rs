@@ -304,39 +304,47 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
                     let start = slab.neighbours.len();
                     // Whether some partner was found in another image.
                     let mut imaged = !exact_shifts;
-                    for t in &targets {
+                    // The x windows of all target rows first, without branches (the
+                    // square roots and conversions then overlap): the window
+                    // [x_i − rx, x_i + rx] as cells, possibly wrapping around the box (at most
+                    // X_SUBDIVISION away); floor() of numbers above −nx without a libm call
+                    // (a hair wider than exact, so rounding never drops a partner). Across the
+                    // sheared boundary the partners' image is displaced by the offset: the
+                    // window is around x_i − δ (mod Lx).
+                    let mut open = [0.0f64; MAX_TARGETS];
+                    let mut qxs = [0.0f64; MAX_TARGETS];
+                    let mut windows = [(0isize, 0isize); MAX_TARGETS];
+                    for (k, t) in targets.iter().enumerate() {
                         let gy = match t.gap {
                             Gap::None => 0.0,
                             Gap::Below => below,
                             Gap::Above => above,
                         };
                         let gz = if t.same { 0.0 } else { next };
-                        let open2 = range2 - gy * gy - gz * gz;
-                        if open2 <= 0.0 {
+                        open[k] = range2 - gy * gy - gz * gz;
+                        let rx = open[k].max(0.0).sqrt() * (1.0 + 1e-12) + 1e-12;
+                        let sx = t.shift[0];
+                        let (qx, xc) = if sx == 0.0 {
+                            (pi[0], x)
+                        } else {
+                            let qx = pi[0] - sx;
+                            let qx = if qx < 0.0 { qx + lx } else { qx };
+                            (qx, ((qx * inv_wx) as isize).min(n - 1))
+                        };
+                        let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
+                        let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
+                        qxs[k] = qx;
+                        windows[k] = (lo.max(xc - X_SUBDIVISION as isize), hi.min(xc + X_SUBDIVISION as isize));
+                    }
+                    for (k, t) in targets.iter().enumerate() {
+                        if open[k] <= 0.0 {
                             continue;
                         }
                         let from = if t.same { ki + 1 } else { 0 };
                         let [sx, sy, sz] = t.shift;
                         let nbrs = &mut slab.neighbours;
                         if exact_shifts {
-                            // The x window [x_i − rx, x_i + rx] as cells, possibly wrapping
-                            // around the box (at most X_SUBDIVISION away); floor() of numbers
-                            // above −nx without a libm call. (A hair wider than exact, so
-                            // rounding never drops a partner.)
-                            let rx = open2.sqrt() * (1.0 + 1e-12) + 1e-12;
-                            // Across the sheared boundary the partners' image is displaced by
-                            // the offset: look around x_i − δ (mod Lx).
-                            let (qx, xc) = if sx == 0.0 {
-                                (pi[0], x)
-                            } else {
-                                let qx = pi[0] - sx;
-                                let qx = if qx < 0.0 { qx + lx } else { qx };
-                                (qx, ((qx * inv_wx) as isize).min(n - 1))
-                            };
-                            let lo = ((qx - rx) * inv_wx + nx as f64) as isize - n;
-                            let hi = ((qx + rx) * inv_wx + nx as f64) as isize - n;
-                            let lo = lo.max(xc - X_SUBDIVISION as isize);
-                            let hi = hi.min(xc + X_SUBDIVISION as isize);
+                            let (qx, (lo, hi)) = (qxs[k], windows[k]);
                             let q = [qx, pi[1] - sy, pi[2] - sz];
                             let before = nbrs.len();
                             scan.cells::<AVX512>(nbrs, t.row, from, lo.max(0), hi.min(n - 1), q);
@@ -393,6 +401,9 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
         }
     }
 }
+
+/// Most rows of cells that the particles of one row meet (two layers of three rows).
+const MAX_TARGETS: usize = 6;
 
 /// A row of cells that the particles of another row meet.
 struct Target {
