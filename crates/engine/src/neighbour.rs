@@ -165,9 +165,6 @@ impl RowScan<'_> {
     }
 }
 
-/// Chunks of particles counted in parallel when binning.
-const COUNTING_CHUNKS: usize = 8;
-
 /// Raw pointer to the cell order, written in parallel at distinct slots.
 struct SharedSlots(*mut u32);
 unsafe impl Sync for SharedSlots {}
@@ -543,7 +540,8 @@ impl NeighbourList {
         // chunk counts its cells, the slots of chunk c in cell k follow those of the chunks
         // before it, so the order is that of a serial stable sort whatever the chunking.
         let n = pos.len();
-        let chunk = n.div_ceil(COUNTING_CHUNKS).max(4096);
+        // One chunk per thread (each holds a count per cell); the order does not depend on it.
+        let chunk = n.div_ceil(rayon::current_num_threads()).max(4096);
         let cell_of = &self.cell_of;
         let mut counts: Vec<Vec<u32>> = cell_of
             .par_chunks(chunk)
