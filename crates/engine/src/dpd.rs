@@ -292,7 +292,6 @@ impl DpdForce {
         let nt = self.n_types;
         let order = &nl.cell_order()[slab.members.clone()];
         let mut lanes = LaneTally::default();
-        let f = shared.0;
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
         // A batch stops growing once it holds BATCH pairs; its last particle may add up to
         // max_nbrs (all written, not all kept), and pass 2 reads LANES past the end.
@@ -397,49 +396,23 @@ impl DpdForce {
             // Pass 3: force magnitudes over r, (fc, fd, fr)/r.
             let (r2s, ev, aa, gg, ss, th) =
                 (&sc.r2[..m], &sc.ev[..m], &sc.a[..m], &sc.g[..m], &sc.s[..m], &sc.theta[..m]);
-            let (fcs, fds, frs) = (&mut sc.fc[..m], &mut sc.fd[..m], &mut sc.fr[..m]);
+            let (fx, fy, fz) = (&mut sc.fx[..m], &mut sc.fy[..m], &mut sc.fz[..m]);
             for n in 0..m {
                 let r = r2s[n].sqrt();
                 let inv_r = 1.0 / r;
                 let w = 1.0 - r * inv_rc;
-                fcs[n] = aa[n] * w * inv_r;
-                fds[n] = -gg[n] * w * w * ev[n] * inv_r * inv_r;
-                frs[n] = ss[n] * w * th[n] * inv_sqrt_dt * inv_r;
+                let fc = aa[n] * w * inv_r;
+                let fd = -gg[n] * w * w * ev[n] * inv_r * inv_r;
+                let fr = ss[n] * w * th[n] * inv_sqrt_dt * inv_r;
+                let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
+                let s = fc + fd + fr;
+                (fx[n], fy[n], fz[n]) = (s * d[0], s * d[1], s * d[2]);
                 if MEASURE {
-                    let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
-                    lanes.add(n, d, [fcs[n], fds[n], frs[n]], 0.5 * aa[n] * rc * w * w);
+                    lanes.add(n, d, [fc, fd, fr], 0.5 * aa[n] * rc * w * w);
                 }
             }
             // Pass 4: accumulation on each i and scatter to its partners.
-            let (js, dx, dy, dz) = (&sc.j[..m], &sc.dx[..m], &sc.dy[..m], &sc.dz[..m]);
-            let mut first = 0;
-            for &(i, end) in &segments {
-                let mut fi = [0.0f64; 3];
-                for n in first..end {
-                    let s = fcs[n] + fds[n] + frs[n];
-                    let fv = [s * dx[n], s * dy[n], s * dz[n]];
-                    fi[0] += fv[0];
-                    fi[1] += fv[1];
-                    fi[2] += fv[2];
-                    // SAFETY: j is below the particle count (checked in `compute`) and lies in
-                    // this slab or the next one (see `neighbour`), which no concurrently
-                    // running task of the same phase touches.
-                    unsafe {
-                        let fj = &mut *f.add(js[n] as usize);
-                        fj[0] -= fv[0];
-                        fj[1] -= fv[1];
-                        fj[2] -= fv[2];
-                    }
-                }
-                // SAFETY: i belongs to this slab.
-                unsafe {
-                    let fi_out = &mut *f.add(i);
-                    fi_out[0] += fi[0];
-                    fi_out[1] += fi[1];
-                    fi_out[2] += fi[2];
-                }
-                first = end;
-            }
+            scatter(&segments, &sc.j[..m], [&sc.fx[..m], &sc.fy[..m], &sc.fz[..m]], shared);
         }
         lanes.total()
     }
@@ -447,6 +420,41 @@ impl DpdForce {
 
 /// Pairs within the cutoff that a kernel batch collects before drawing their noise.
 const BATCH: usize = 64;
+
+/// The last pass of every kernel: the force vectors `f` of a batch's pairs (partner `js[n]`)
+/// summed on each particle i of `segments` (i with the end of its pairs) and subtracted from
+/// its partners, in list order.
+#[inline(always)]
+fn scatter(segments: &[(usize, usize)], js: &[u32], f: [&[f64]; 3], shared: &SharedForces) {
+    let out = shared.0;
+    let mut first = 0;
+    for &(i, end) in segments {
+        let mut fi = [0.0f64; 3];
+        for n in first..end {
+            let fv = [f[0][n], f[1][n], f[2][n]];
+            fi[0] += fv[0];
+            fi[1] += fv[1];
+            fi[2] += fv[2];
+            // SAFETY: j is below the particle count (checked in `compute`) and lies in this
+            // slab or the next one (see `neighbour`), which no concurrently running task of the
+            // same phase touches.
+            unsafe {
+                let fj = &mut *out.add(js[n] as usize);
+                fj[0] -= fv[0];
+                fj[1] -= fv[1];
+                fj[2] -= fv[2];
+            }
+        }
+        // SAFETY: i belongs to this slab.
+        unsafe {
+            let fi_out = &mut *out.add(i);
+            fi_out[0] += fi[0];
+            fi_out[1] += fi[1];
+            fi_out[2] += fi[2];
+        }
+        first = end;
+    }
+}
 
 /// Per-slab work arrays of the kernel, one entry per neighbour of the current particle.
 struct Scratch {
@@ -463,9 +471,9 @@ struct Scratch {
     lo: Vec<u32>,
     hi: Vec<u32>,
     theta: Vec<f64>,
-    fc: Vec<f64>,
-    fd: Vec<f64>,
-    fr: Vec<f64>,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    fz: Vec<f64>,
 }
 
 impl Scratch {
@@ -485,9 +493,9 @@ impl Scratch {
             lo: vec![0; n],
             hi: vec![0; n],
             theta: z.clone(),
-            fc: z.clone(),
-            fd: z.clone(),
-            fr: z,
+            fx: z.clone(),
+            fy: z.clone(),
+            fz: z,
         }
     }
 }

@@ -8,7 +8,7 @@
 //! does. Every floating-point operation is the portable one, in the same order and without
 //! fused multiply-adds, so the forces are the same to the last bit (a test checks it).
 
-use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces};
+use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
 use crate::noise::pair_noise_x8;
 use std::arch::x86_64::*;
@@ -72,7 +72,6 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     let nt = dpd.n_types as u32;
     let order = &nl.cell_order()[slab.members.clone()];
     let mut lanes_tally = LaneTally::default();
-    let f = shared.0;
     let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
     // A batch stops growing once it holds BATCH pairs; its last particle may add up to
     // max_nbrs, and every store writes W lanes.
@@ -227,33 +226,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
             }
         }
         // Pass 3: accumulation on each i and scatter to its partners, in list order.
-        let (js, fx, fy, fz) = (&sc.j[..m], &sc.f[0][..m], &sc.f[1][..m], &sc.f[2][..m]);
-        let mut first = 0;
-        for &(i, end) in &segments {
-            let mut fi = [0.0f64; 3];
-            for n in first..end {
-                let fv = [fx[n], fy[n], fz[n]];
-                fi[0] += fv[0];
-                fi[1] += fv[1];
-                fi[2] += fv[2];
-                // SAFETY: j is below the particle count and lies in this slab or the next
-                // one, which no concurrently running task of the same phase touches.
-                unsafe {
-                    let fj = &mut *f.add(js[n] as usize);
-                    fj[0] -= fv[0];
-                    fj[1] -= fv[1];
-                    fj[2] -= fv[2];
-                }
-            }
-            // SAFETY: i belongs to this slab.
-            unsafe {
-                let fi_out = &mut *f.add(i);
-                fi_out[0] += fi[0];
-                fi_out[1] += fi[1];
-                fi_out[2] += fi[2];
-            }
-            first = end;
-        }
+        scatter(&segments, &sc.j[..m], [&sc.f[0][..m], &sc.f[1][..m], &sc.f[2][..m]], shared);
     }
     lanes_tally.total()
 }
