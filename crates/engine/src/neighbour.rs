@@ -594,6 +594,18 @@ impl NeighbourList {
         may_exclude: &[bool],
         excluded: impl Fn(usize, usize) -> bool + Sync,
     ) {
+        self.build_with(crate::cpu::simd(), bx, pos, may_exclude, excluded);
+    }
+
+    /// [`Self::build`] on the SIMD path `level` (AVX-512 or portable).
+    fn build_with(
+        &mut self,
+        level: crate::cpu::Simd,
+        bx: &PeriodicBox,
+        pos: &[[f64; 3]],
+        may_exclude: &[bool],
+        excluded: impl Fn(usize, usize) -> bool + Sync,
+    ) {
         self.bin(bx, pos);
         let [nx, ny, nz] = self.grid;
         let [lx, ly, lz] = bx.lengths();
@@ -629,7 +641,7 @@ impl NeighbourList {
             may_exclude,
             excluded,
         };
-        let avx512 = crate::cpu::simd() == crate::cpu::Simd::Avx512;
+        let avx512 = level == crate::cpu::Simd::Avx512;
         self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
             #[cfg(target_arch = "x86_64")]
             if avx512 {
@@ -701,7 +713,7 @@ mod tests {
 
         /// The list holds exactly the pairs within cutoff + skin (each once) that brute force
         /// finds, in boxes from a single cell up to many, so every stencil path is exercised,
-        /// with and without a Lees–Edwards offset.
+        /// with and without a Lees–Edwards offset; the portable and the SIMD builds agree.
         #[test]
         fn list_matches_brute_force(
             l in prop::array::uniform3(2.7f64..14.0),
@@ -722,6 +734,12 @@ mod tests {
             let pos: Vec<[f64; 3]> = (0..n).map(|_| [next() * l[0], next() * l[1], next() * l[2]]).collect();
             let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
             nl.build(&bx, &pos, &[], |_, _| false);
+            // The portable build gives the same slabs, in the same order, as the SIMD one.
+            let mut portable = NeighbourList::new(&bx, 1.0, 0.3);
+            portable.build_with(crate::cpu::Simd::Portable, &bx, &pos, &[], |_, _| false);
+            for (a, b) in nl.slabs().iter().zip(portable.slabs()) {
+                prop_assert_eq!((&a.members, &a.offsets, &a.neighbours, &a.plain), (&b.members, &b.offsets, &b.neighbours, &b.plain));
+            }
             // A member marked plain meets every partner without a minimum image.
             for slab in nl.slabs() {
                 prop_assert_eq!(slab.plain.len(), slab.members.len());
