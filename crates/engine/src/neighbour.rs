@@ -72,9 +72,8 @@ fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f6
 }
 
 /// [`push_within`] eight candidates at a time with AVX-512 masks, compressing the accepted
-/// ones in a register and storing the whole vector (a compress-store to memory is slow on
-/// Intel cores): the same comparisons on the same numbers (no fused multiply-add), so the same
-/// list.
+/// ones in a register and storing the whole vector: the same comparisons on the same numbers
+/// (no fused multiply-add), so the same list.
 ///
 /// # Safety
 /// The CPU must support AVX-512F and AVX-512VL.

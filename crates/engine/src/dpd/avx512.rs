@@ -1,11 +1,10 @@
 //! The DPD pair kernel in AVX-512 lanes: eight candidates or pairs per instruction.
 //!
 //! The same batches and passes as the portable kernel ([`DpdForce::slab_kernel`]), with
-//! (1) masked gathers of the partners' positions, the minimum image in lanes and
-//! compress-stores of the pairs within the cutoff, (2) one pass that gathers velocities, types
-//! and tags, draws the noise ([`pair_noise_x8`]) and evaluates the force vectors, and (3) the
-//! accumulation on each i and the scatter to its partners in list order, as the portable kernel
-//! does. Every floating-point operation is the portable one, in the same order and without
+//! (1) masked gathers of the partners' positions, the minimum image in lanes and the pairs
+//! within the cutoff compressed in registers, (2) one pass that gathers velocities, types and
+//! tags, draws the noise ([`pair_noise_x8`]) and evaluates the force vectors, and (3) the
+//! portable kernel's [`scatter`] in list order. Every floating-point operation is the portable one, in the same order and without
 //! fused multiply-adds, so the forces are the same to the last bit (a test checks it).
 
 use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
@@ -49,7 +48,7 @@ impl Scratch {
 /// widened to 32 bits (for gathers).
 ///
 /// # Safety
-/// The CPU must support AVX-512 F, VL and DQ. `compute` must have checked what the portable
+/// The CPU must support AVX-512 F, VL and DQ, BMI2 and POPCNT. `compute` must have checked what the portable
 /// kernel relies on (lengths, neighbour and type indices in range), and 3 N < 2³¹.
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,bmi2,popcnt")]
 pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
