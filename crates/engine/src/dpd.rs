@@ -222,8 +222,8 @@ impl DpdForce {
             // Types widened to 32 bits, for gathers.
             let kinds: Vec<u32> = inp.kind.iter().map(|&k| u32::from(k)).collect();
             return tally(nl.phased(|slab| {
-                // SAFETY: the CPU has AVX-512 F, VL and DQ (detected), the facts above are
-                // checked, and 3 N < 2³¹.
+                // SAFETY: the CPU has AVX-512 F, VL and DQ, BMI2 and POPCNT (detected), the
+                // facts above are checked, and 3 N < 2³¹.
                 unsafe {
                     match (measure, shear) {
                         (true, false) => avx512::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared),

@@ -76,7 +76,7 @@ fn push_within(out: &mut Vec<u32>, q: [f64; 3], xs: &[f64], ys: &[f64], zs: &[f6
 /// (no fused multiply-add), so the same list.
 ///
 /// # Safety
-/// The CPU must support AVX-512F and AVX-512VL.
+/// The CPU must support AVX-512F, AVX-512VL, BMI2 and POPCNT.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,bmi2,popcnt")]
 #[inline]
@@ -154,8 +154,8 @@ impl RowScan<'_> {
             let (xs, ys, zs) = (&b[0][k0..k1], &b[1][k0..k1], &b[2][k0..k1]);
             #[cfg(target_arch = "x86_64")]
             if AVX512 {
-                // SAFETY: AVX512 is set only by callers compiled for AVX-512F and VL, which run
-                // where the CPU has them.
+                // SAFETY: AVX512 is set only by callers compiled for AVX-512F, VL, BMI2 and
+                // POPCNT, which run where the CPU has them.
                 unsafe { push_within_avx512(out, q, xs, ys, zs, k0, self.range2) };
                 return;
             }
@@ -220,7 +220,6 @@ struct BuildPlan<'a, F> {
     layers_per_slab: usize,
     range2: f64,
     exact_shifts: bool,
-    offset: f64,
     may_exclude: &'a [bool],
     excluded: F,
 }
@@ -229,7 +228,7 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
     /// [`Self::fill`] compiled for AVX-512, with the row scans inlined.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F and AVX-512VL.
+    /// The CPU must support AVX-512F, AVX-512VL, BMI2 and POPCNT.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,bmi2,popcnt")]
     unsafe fn fill_avx512(&self, s: usize, slab: &mut Slab) {
@@ -242,10 +241,11 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
         let [_, _, lz] = self.bx.lengths();
         let layer_cells = nx * ny;
         // Same layer: pairs stored by the particle earlier in cell order; next layer (if there
-        // are at least three): all pairs.
+        // are at least three): all pairs. Each plane: (layer, z shift of its image, same layer?,
+        // x shift of its image).
         let mut planes = vec![(z, 0.0, true, 0.0)];
         if nz >= 3 {
-            planes.push(if z == nz - 1 { (0, lz, false, self.offset) } else { (z + 1, 0.0, false, 0.0) });
+            planes.push(if z == nz - 1 { (0, lz, false, self.bx.shear_offset()) } else { (z + 1, 0.0, false, 0.0) });
         }
         let mut out = Vec::with_capacity(6);
         for &(zz, sz, same, sx) in &planes {
@@ -609,7 +609,6 @@ impl NeighbourList {
         let [nx, ny, nz] = self.grid;
         let [lx, ly, lz] = bx.lengths();
         let exact_shifts = nx > 2 * X_SUBDIVISION && ny >= 3 && nz >= 3;
-        let offset = bx.shear_offset();
         let (wx, wy, wz) = (lx / nx as f64, ly / ny as f64, lz / nz as f64);
         let inv_wx = 1.0 / wx;
         let y_rows: Vec<Vec<(usize, f64)>> = (0..ny)
@@ -636,7 +635,6 @@ impl NeighbourList {
             layers_per_slab: nz / n_slabs,
             range2: (self.cutoff + self.skin).powi(2),
             exact_shifts,
-            offset,
             may_exclude,
             excluded,
         };
@@ -644,7 +642,7 @@ impl NeighbourList {
         self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
             #[cfg(target_arch = "x86_64")]
             if avx512 {
-                // SAFETY: the CPU has AVX-512 F and VL (detected).
+                // SAFETY: the CPU has AVX-512 F and VL, BMI2 and POPCNT (`cpu::detected`).
                 unsafe { plan.fill_avx512(s, slab) };
                 return;
             }
@@ -704,7 +702,7 @@ mod tests {
                 let zs: Vec<f64> = pts.iter().map(|p| p[2]).collect();
                 let (mut a, mut b) = (vec![7u32, 9], vec![7u32, 9]);
                 push_within(&mut a, q, &xs, &ys, &zs, k0, range2);
-                // SAFETY: the CPU has AVX-512F and VL (checked above).
+                // SAFETY: the CPU has AVX-512F, VL, BMI2 and POPCNT (checked above).
                 unsafe { push_within_avx512(&mut b, q, &xs, &ys, &zs, k0, range2) };
                 prop_assert_eq!(a, b);
             }
@@ -737,7 +735,8 @@ mod tests {
             let mut portable = NeighbourList::new(&bx, 1.0, 0.3);
             portable.build_with(crate::cpu::Simd::Portable, &bx, &pos, &[], |_, _| false);
             for (a, b) in nl.slabs().iter().zip(portable.slabs()) {
-                prop_assert_eq!((&a.members, &a.offsets, &a.neighbours, &a.plain), (&b.members, &b.offsets, &b.neighbours, &b.plain));
+                prop_assert_eq!(&a.members, &b.members);
+                prop_assert_eq!((&a.offsets, &a.neighbours, &a.plain), (&b.offsets, &b.neighbours, &b.plain));
             }
             // A member marked plain meets every partner without a minimum image.
             for slab in nl.slabs() {

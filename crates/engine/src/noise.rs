@@ -194,7 +194,7 @@ mod avx2_tests {
 
     #[test]
     fn avx2_lanes_match_scalar() {
-        if !std::is_x86_feature_detected!("avx2") {
+        if crate::cpu::detected() < crate::cpu::Simd::Avx2 {
             return;
         }
         for step in [0u64, 3, 1 << 33, u64::MAX - 1] {

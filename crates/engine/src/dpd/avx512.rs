@@ -4,8 +4,9 @@
 //! (1) masked gathers of the partners' positions, the minimum image in lanes and the pairs
 //! within the cutoff compressed in registers, (2) one pass that gathers velocities, types and
 //! tags, draws the noise ([`pair_noise_x8`]) and evaluates the force vectors, and (3) the
-//! portable kernel's [`scatter`] in list order. Every floating-point operation is the portable one, in the same order and without
-//! fused multiply-adds, so the forces are the same to the last bit (a test checks it).
+//! portable kernel's [`scatter`] in list order. Every floating-point operation is the portable
+//! one, in the same order and without fused multiply-adds, so the forces are the same to the last
+//! bit (a test checks it).
 
 use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
