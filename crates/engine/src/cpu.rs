@@ -2,7 +2,8 @@
 //!
 //! Every SIMD path gives bit-for-bit the results of the portable code (each has a test that
 //! checks it), so the choice changes speed only. `BIOFILM_SIMD=avx2` or `BIOFILM_SIMD=portable`
-//! caps the choice (for benchmarks that compare the paths in one binary).
+//! caps the choice (for benchmarks that compare the paths in one binary); `avx512` or no value is
+//! the widest path the CPU has, and any other value is reported on stderr and treated so.
 
 use std::sync::OnceLock;
 
@@ -24,7 +25,18 @@ pub fn simd() -> Simd {
         let cap = match std::env::var("BIOFILM_SIMD").as_deref() {
             Ok("portable") => Simd::Portable,
             Ok("avx2") => Simd::Avx2,
-            _ => Simd::Avx512,
+            Ok("avx512") | Err(std::env::VarError::NotPresent) => Simd::Avx512,
+            Ok(other) => {
+                eprintln!(
+                    "warning: BIOFILM_SIMD = {other:?} is not one of portable, avx2, avx512; \
+                     using the widest path this CPU has"
+                );
+                Simd::Avx512
+            }
+            Err(std::env::VarError::NotUnicode(v)) => {
+                eprintln!("warning: BIOFILM_SIMD = {v:?} is not one of portable, avx2, avx512; using the widest path");
+                Simd::Avx512
+            }
         };
         detected().min(cap)
     })
