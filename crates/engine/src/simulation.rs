@@ -281,6 +281,41 @@ impl Simulation {
         self.settings.shear.at(self.time())
     }
 
+    /// The Lees–Edwards protocol the simulation runs under (the one [`Self::set_shear`] last
+    /// set, or the settings' one).
+    pub fn shear(&self) -> Shear {
+        self.settings.shear
+    }
+
+    /// Switches the Lees–Edwards protocol of the running simulation, in place, at the current
+    /// step n (same thread pool, same list, no force evaluation).
+    ///
+    /// The forces of step n stay as they were evaluated, under the old protocol; the next step
+    /// is integrated under the new one (its first half kick uses those forces, the drift the
+    /// new velocity jump, and the forces of step n + 1 the new offset γ(t_{n+1}) Lz). The box's
+    /// offset and velocity jump are set from γ(t_n), γ̇(t_n) of the new protocol (zero for
+    /// [`Shear::None`]); no velocity is changed, so a flow switched on in a fluid at rest enters
+    /// through the boundaries and fills the box in the momentum diffusion time L²ρ/η.
+    ///
+    /// If the switch changes the strain (a protocol that started in the past, or a sheared one
+    /// switched off), the list is rebuilt at once for the new offset: positions are wrapped
+    /// into the box with the new offset (a particle outside it changes its coordinates and its
+    /// x velocity by the new jump), storage is not re-sorted, and the rebuild is counted. If
+    /// the strain stays (the usual case: a protocol that starts now has γ = 0), nothing of the
+    /// particles' state and nothing of the list changes.
+    pub fn set_shear(&mut self, shear: Shear) -> Result<(), EngineError> {
+        shear.validate()?;
+        let (strain, rate) = shear.at(self.time());
+        self.settings.shear = shear;
+        self.system.bx.set_shear(strain, rate);
+        if strain != self.strain {
+            self.strain = strain;
+            let pool = self.pool.clone();
+            pool.install(|| self.rebuild_with(false));
+        }
+        Ok(())
+    }
+
     /// The settings.
     pub fn settings(&self) -> &Settings {
         &self.settings

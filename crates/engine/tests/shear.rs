@@ -121,17 +121,7 @@ fn neighbour_list_keeps_every_pair_while_images_slide() {
     let start_builds = sim.neighbour_list().rebuilds();
     for _ in 0..100 {
         sim.run(1).unwrap();
-        let p = &sim.system.particles;
-        let bx = sim.system.bx;
-        let listed: HashSet<(usize, usize)> = sim.neighbour_list().pairs().map(|(i, j)| (i.min(j), i.max(j))).collect();
-        for i in 0..p.len() {
-            for j in i + 1..p.len() {
-                let d = bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
-                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < 1.0 {
-                    assert!(listed.contains(&(i, j)), "pair ({i}, {j}) at {d:?} missing at step {}", sim.step());
-                }
-            }
-        }
+        assert_every_pair_listed(&sim);
     }
     // The shear is what forces the rebuilds here: the same fluid at rest rebuilds far less.
     let (sys, dpd) = biofilm_engine::setup::FluidSpec::solvent(6.0, 9).build().unwrap();
@@ -142,6 +132,22 @@ fn neighbour_list_keeps_every_pair_while_images_slide() {
     let (sheared, unsheared) =
         (sim.neighbour_list().rebuilds() - start_builds, rest.neighbour_list().rebuilds() - rest_builds);
     assert!(sheared > 2 * unsheared, "the sliding images must force rebuilds: {sheared} vs {unsheared} at rest");
+}
+
+/// Every pair within the cutoff (1 rc), found by brute force with the box's sheared minimum
+/// image, is in the neighbour list.
+fn assert_every_pair_listed(sim: &Simulation) {
+    let p = &sim.system.particles;
+    let bx = sim.system.bx;
+    let listed: HashSet<(usize, usize)> = sim.neighbour_list().pairs().map(|(i, j)| (i.min(j), i.max(j))).collect();
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < 1.0 {
+                assert!(listed.contains(&(i, j)), "pair ({i}, {j}) at {d:?} missing at step {}", sim.step());
+            }
+        }
+    }
 }
 
 fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
@@ -200,4 +206,116 @@ fn restored_sheared_run_continues_bit_identically() {
     b.run(130).unwrap();
     assert_eq!(snapshot(&a), snapshot(&b), "the restored sheared run diverged");
     assert_eq!(a.system.bx, b.system.bx);
+}
+
+/// Positions, velocities and forces in storage order, as bits.
+fn storage_bits(sim: &Simulation) -> Vec<[u64; 9]> {
+    let p = &sim.system.particles;
+    (0..p.len())
+        .map(|i| {
+            let (r, v, f) = (p.pos[i], p.vel[i], p.force[i]);
+            [r[0], r[1], r[2], v[0], v[1], v[2], f[0], f[1], f[2]].map(f64::to_bits)
+        })
+        .collect()
+}
+
+/// A steady shear switched on live at γ = 0 changes no particle's position, velocity or force
+/// and does not rebuild the list; the box then follows the new protocol (offset γ̇ (t − t0) Lz,
+/// jump γ̇ Lz); an invalid protocol is refused, naming its field, and changes nothing.
+#[test]
+fn live_set_shear_changes_only_the_protocol() {
+    let mut sim = common::everything(8.0, 2, 13);
+    sim.run(60).unwrap();
+    let (before, builds, t0) = (storage_bits(&sim), sim.neighbour_list().rebuilds(), sim.time());
+    let shear = Shear::Steady { rate: 0.4, start: t0 };
+    sim.set_shear(shear).unwrap();
+    assert_eq!(storage_bits(&sim), before, "set_shear touched the particles");
+    assert_eq!(sim.neighbour_list().rebuilds(), builds, "a switch at γ = 0 must not rebuild");
+    assert_eq!(sim.shear(), shear);
+    assert_eq!(sim.strain(), (0.0, 0.4));
+    assert_eq!((sim.system.bx.shear_offset(), sim.system.bx.shear_velocity()), (0.0, 0.4 * 8.0));
+    sim.run(25).unwrap();
+    let (strain, rate) = sim.strain();
+    assert_eq!((strain, rate), (0.4 * (sim.time() - t0), 0.4));
+    assert!((sim.system.bx.shear_offset() - 0.4 * 0.25 * 8.0).abs() < 1e-12, "{:?}", sim.system.bx);
+    assert_eq!(sim.system.bx.shear_velocity(), 0.4 * 8.0);
+    for (bad, field) in [
+        (Shear::Oscillatory { amplitude: 1.0, omega: 0.0, start: 0.0 }, "shear.omega"),
+        (Shear::Steady { rate: f64::NAN, start: 0.0 }, "shear.rate"),
+    ] {
+        let e = sim.set_shear(bad).unwrap_err().to_string();
+        assert!(e.contains(field), "{e}");
+        assert_eq!(sim.shear(), shear);
+    }
+}
+
+/// Steady shear switched on live in the reference fluid at rest (L = 6, γ̇ = 0.5): the flow
+/// enters through the boundaries and after 15 τ0 the fitted slope of ⟨v_x⟩(z), averaged over
+/// 15 τ0 more, is γ̇.
+///
+/// Tolerance: the deviation from the linear profile is periodic in z, and its part that the
+/// fitted slope sees is rate Σ 6/(π² n²) exp(−n² t/τ) ≤ rate exp(−t/τ) with
+/// τ = L² ρ/(4π² η) = 3.2 τ0 (η ≥ 0.85, see the viscosity tests), 0.005 after 15 τ0. The
+/// thermal noise of one snapshot's slope is √(kBT/m / Σ (z − z̄)²) ≈ 0.023 for independent
+/// velocities, a bound for the mean of correlated snapshots too; four of it are allowed.
+#[test]
+fn steady_shear_switched_on_live_develops_the_linear_profile() {
+    let (l, rate) = (6.0, 0.5);
+    let mut sim = common::solvent(l, 0.01, 2, 7);
+    sim.run(200).unwrap();
+    let t0 = sim.time();
+    sim.set_shear(Shear::Steady { rate, start: t0 }).unwrap();
+    sim.run(1500).unwrap();
+    let (mut slopes, mut noise) = (Vec::new(), 0.0f64);
+    for _ in 0..30 {
+        sim.run(50).unwrap();
+        let bx = sim.system.bx;
+        let p = &sim.system.particles;
+        let zv: Vec<(f64, f64)> = (0..p.len())
+            .map(|i| {
+                // In the box's frame (a particle may have left it since the last rebuild).
+                let (mut r, mut img, mut v) = (p.pos[i], [0; 3], p.vel[i]);
+                bx.wrap(&mut r, &mut img, &mut v);
+                (r[2], v[0])
+            })
+            .collect();
+        let n = zv.len() as f64;
+        let (zm, vm) = (zv.iter().map(|x| x.0).sum::<f64>() / n, zv.iter().map(|x| x.1).sum::<f64>() / n);
+        let szz: f64 = zv.iter().map(|x| (x.0 - zm).powi(2)).sum();
+        let szv: f64 = zv.iter().map(|x| (x.0 - zm) * (x.1 - vm)).sum();
+        slopes.push(szv / szz);
+        noise = noise.max((sim.thermo().temperature / szz).sqrt());
+    }
+    let slope = slopes.iter().sum::<f64>() / slopes.len() as f64;
+    let transient = rate * (-15.0 / (l * l * 3.0 / (4.0 * std::f64::consts::PI.powi(2) * 0.85))).exp();
+    let tol = transient + 4.0 * noise;
+    eprintln!("live steady shear: slope {slope:.4}, imposed {rate}, tolerance {tol:.4} (noise {noise:.4})");
+    assert!((slope - rate).abs() < tol, "slope {slope} of ⟨v_x⟩(z), imposed {rate} (tolerance {tol})");
+}
+
+/// Switching live to a protocol that is already strained (an oscillation started in the past),
+/// and later off again at a non-zero strain, jumps the offset; the list is rebuilt at once for
+/// the new offset (every particle wrapped into the box, counted as one rebuild) and keeps every
+/// pair within the cutoff, at the switch and at every step after it.
+#[test]
+fn live_switch_to_a_strained_protocol_keeps_the_neighbour_list_complete() {
+    let l = 6.0;
+    let mut sim = common::solvent(l, 0.01, 2, 17);
+    sim.run(100).unwrap();
+    let shear = Shear::Oscillatory { amplitude: 0.7, omega: 1.3, start: 0.0 };
+    for (next, expect_offset) in [(shear, 0.7 * (1.3f64).sin() * l), (Shear::None, 0.0)] {
+        let builds = sim.neighbour_list().rebuilds();
+        sim.set_shear(next).unwrap();
+        assert_eq!(sim.neighbour_list().rebuilds(), builds + 1, "a jump of the strain must rebuild the list");
+        assert!((sim.system.bx.shear_offset() - expect_offset).abs() < 1e-12, "{:?}", sim.system.bx);
+        for r in &sim.system.particles.pos {
+            assert!((0..3).all(|k| r[k] >= 0.0 && r[k] < l), "{r:?} not wrapped");
+        }
+        assert_every_pair_listed(&sim);
+        for _ in 0..50 {
+            sim.run(1).unwrap();
+            assert_every_pair_listed(&sim);
+        }
+        assert_eq!(sim.system.bx.is_sheared(), next != Shear::None);
+    }
 }
