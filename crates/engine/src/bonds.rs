@@ -9,6 +9,7 @@ use crate::particles::Particles;
 use crate::pbc::PeriodicBox;
 use crate::tensor::Sym3;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -59,7 +60,7 @@ pub struct BondType {
 }
 
 /// One bond between two tags, `a < b`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Bond {
     /// Lower tag.
     pub a: u32,
@@ -82,6 +83,8 @@ pub struct BondTally {
 #[derive(Clone, Debug, Default)]
 pub struct Bonds {
     types: Vec<BondType>,
+    /// The name of each type, as given to [`Self::add_type`] (for snapshots and messages).
+    names: Vec<String>,
     list: Vec<Bond>,
     slot: HashMap<(u32, u32), u32, BuildHasherDefault<TagPairHasher>>,
     per_tag: Vec<u16>,
@@ -106,13 +109,22 @@ impl Bonds {
         if !(l0 >= 0.0 && l0.is_finite()) {
             return Err(EngineError::invalid(format!("{name}.l0"), l0, "a finite rest length ≥ 0"));
         }
+        if self.types.len() > u16::MAX as usize {
+            return Err(EngineError::invalid("bond types", self.types.len() + 1, "at most 65536 bond types"));
+        }
         self.types.push(BondType { k, l0 });
+        self.names.push(name.to_owned());
         Ok((self.types.len() - 1) as u16)
     }
 
     /// Bond types.
     pub fn types(&self) -> &[BondType] {
         &self.types
+    }
+
+    /// The names of the bond types, in the order of [`Self::types`].
+    pub fn type_names(&self) -> &[String] {
+        &self.names
     }
 
     /// Makes room for particles added after construction.

@@ -82,6 +82,25 @@ impl PeriodicBox {
         self.shear_velocity = rate * lz;
     }
 
+    /// Sets the Lees–Edwards offset δ and velocity jump u as they were read back from
+    /// [`Self::shear_offset`] and [`Self::shear_velocity`] (a snapshot restores the very bits;
+    /// recomputing them from a strain could round differently). δ must lie in [0, Lx).
+    pub fn set_shear_state(&mut self, offset: f64, velocity: f64) -> Result<(), EngineError> {
+        if !(offset >= 0.0 && offset < self.lengths[0]) {
+            return Err(EngineError::invalid(
+                "box.shear_offset",
+                offset,
+                format!("a value in [0, Lx = {})", self.lengths[0]),
+            ));
+        }
+        if !velocity.is_finite() {
+            return Err(EngineError::invalid("box.shear_velocity", velocity, "a finite velocity"));
+        }
+        self.offset = offset;
+        self.shear_velocity = velocity;
+        Ok(())
+    }
+
     /// The x offset δ of the image one period up in z, in [0, Lx).
     #[inline]
     pub fn shear_offset(&self) -> f64 {

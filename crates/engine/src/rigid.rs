@@ -138,7 +138,7 @@ fn symmetric_eigen(mut a: Mat3) -> (Vec3, Mat3) {
 }
 
 /// One rigid body.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RigidBody {
     /// Tags of the beads.
     pub members: Vec<u32>,
@@ -212,6 +212,50 @@ impl RigidBody {
             force: [0.0; 3],
             torque: [0.0; 3],
         })
+    }
+
+    /// Checks a body read back from plain data (`field` names it in errors): one body-frame
+    /// offset per member, at least two members, a positive finite mass, finite non-negative
+    /// moments of inertia, a unit quaternion and finite dynamic state.
+    pub(crate) fn check(&self, field: &str) -> Result<(), EngineError> {
+        if self.members.len() < 2 || self.offsets.len() != self.members.len() {
+            return Err(EngineError::invalid(
+                format!("{field}.offsets"),
+                format!("{} offsets for {} members", self.offsets.len(), self.members.len()),
+                "at least two members and one offset per member",
+            ));
+        }
+        if !(self.mass > 0.0 && self.mass.is_finite()) {
+            return Err(EngineError::invalid(format!("{field}.mass"), self.mass, "a positive finite mass"));
+        }
+        if !self.inertia.iter().all(|&i| i >= 0.0 && i.is_finite()) {
+            return Err(EngineError::invalid(
+                format!("{field}.inertia"),
+                format!("{:?}", self.inertia),
+                "finite non-negative principal moments",
+            ));
+        }
+        let norm2: f64 = self.quat.iter().map(|q| q * q).sum();
+        if (norm2 - 1.0).abs() >= 1e-9 || norm2.is_nan() {
+            return Err(EngineError::invalid(format!("{field}.quat"), format!("{:?}", self.quat), "a unit quaternion"));
+        }
+        let vectors = [("com", &self.com), ("vel", &self.vel), ("force", &self.force), ("torque", &self.torque)];
+        for (name, v) in vectors {
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(EngineError::invalid(format!("{field}.{name}"), format!("{v:?}"), "finite components"));
+            }
+        }
+        if !self.conjqm.iter().all(|x| x.is_finite()) {
+            return Err(EngineError::invalid(
+                format!("{field}.conjqm"),
+                format!("{:?}", self.conjqm),
+                "finite components",
+            ));
+        }
+        if let Some(d) = self.offsets.iter().find(|d| !d.iter().all(|x| x.is_finite())) {
+            return Err(EngineError::invalid(format!("{field}.offsets"), format!("{d:?}"), "finite components"));
+        }
+        Ok(())
     }
 
     /// Angular momentum in the body frame.

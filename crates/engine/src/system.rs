@@ -10,9 +10,10 @@ use crate::rigid::RigidBody;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
 
 /// A particle type: a name (for output) and a mass.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParticleType {
     /// Name written to trajectories.
     pub name: String,
