@@ -31,7 +31,7 @@ pub use particles::{NO_BODY, Particles};
 pub use pbc::PeriodicBox;
 pub use rigid::RigidBody;
 pub use simulation::{Settings, Simulation};
-pub use snapshot::{BondTypeState, BoxState, ParticleState, SystemState};
+pub use snapshot::{BondTypeState, BoxState, ParticleState, SimulationState, SystemState};
 pub use system::{ParticleType, System};
 pub use tensor::Sym3;
 pub use thermo::Thermo;

@@ -27,6 +27,7 @@ use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{NeighbourList, Top2};
 use crate::particles::NO_BODY;
+use crate::snapshot::SimulationState;
 use crate::system::System;
 use crate::tensor::Sym3;
 use crate::thermo::{Energies, Thermo, Virials};
@@ -240,22 +241,31 @@ impl Simulation {
         })
     }
 
-    /// Continues a run from a checkpointed state: `system` holds the positions, velocities and
-    /// forces of step `step` exactly as they were (bodies included), `rebuilds` the neighbour-
-    /// list build count. Unlike [`Self::new_at`] the forces are not recomputed (they were
-    /// evaluated with half-step velocities that no longer exist); the list is rebuilt sorted, as
-    /// [`Self::resort_now`] did before the checkpoint was written.
-    pub fn restore(
-        system: System,
-        dpd: DpdForce,
-        settings: Settings,
-        step: u64,
-        rebuilds: u64,
-    ) -> Result<Self, EngineError> {
-        // The beads' positions and velocities are part of the saved state (placing them from
-        // their bodies again would round differently for beads wrapped since).
-        let mut sim = Self::assemble(system, dpd, settings, step)?;
-        sim.nl.set_rebuilds(rebuilds.saturating_sub(1));
+    /// Captures the simulation for a checkpoint. Wraps, re-sorts and rebuilds the list first
+    /// ([`Self::resort_now`]), as [`Self::from_state`] does, so that this simulation continued
+    /// and the one restored from the state take identical steps, bit for bit.
+    pub fn state(&mut self) -> SimulationState {
+        self.resort_now();
+        SimulationState {
+            system: self.system.state(),
+            step: self.step,
+            rebuilds: self.nl.rebuilds(),
+            shear: self.settings.shear,
+        }
+    }
+
+    /// Continues a run from a state that [`Self::state`] captured, with the pair force `dpd` and
+    /// `settings`, whose shear protocol is replaced by the state's (the protocol, switched live
+    /// or not, belongs to the checkpoint, not to the caller or the step number). Unlike
+    /// [`Self::new_at`] the forces are not recomputed (they were evaluated with half-step
+    /// velocities that no longer exist) and the bodies do not place their beads again (that
+    /// would round differently for beads wrapped since); the list is rebuilt sorted, as at
+    /// the capture, and the build count restored.
+    pub fn from_state(state: SimulationState, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
+        let system = System::from_state(state.system)?;
+        let settings = Settings { shear: state.shear, ..settings };
+        let mut sim = Self::assemble(system, dpd, settings, state.step)?;
+        sim.nl.set_rebuilds(state.rebuilds.saturating_sub(1));
         sim.resort_now();
         Ok(sim)
     }

@@ -1,6 +1,7 @@
-//! The state of a [`System`] as plain, serialisable data, for checkpoints: everything a run
-//! needs to continue bit for bit (particles by tag with their forces and image counts, bonds in
-//! list order, rigid bodies with their momenta, the box's Lees–Edwards state).
+//! The state of a [`System`] and of a [`crate::Simulation`] as plain, serialisable data, for
+//! checkpoints: everything a run needs to continue bit for bit (particles by tag with their
+//! forces and image counts, bonds in list order, rigid bodies with their momenta, the box's
+//! Lees–Edwards state; the step, the neighbour-list build count and the shear protocol).
 //!
 //! Every f64 is stored as it is, so it round-trips exactly through any format that writes
 //! floats losslessly (serde_json with `float_roundtrip`, as this workspace builds it).
@@ -11,6 +12,7 @@ use crate::error::EngineError;
 use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
 use crate::rigid::RigidBody;
+use crate::simulation::Shear;
 use crate::system::{ParticleType, System};
 use serde::{Deserialize, Serialize};
 
@@ -73,6 +75,21 @@ pub struct SystemState {
     pub bonds: Vec<Bond>,
     /// Rigid bodies.
     pub bodies: Vec<RigidBody>,
+}
+
+/// A [`crate::Simulation`] as plain data: what [`crate::Simulation::state`] captures and
+/// [`crate::Simulation::from_state`] continues from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationState {
+    /// The system, re-sorted and wrapped at the neighbour-list build of the capture.
+    pub system: SystemState,
+    /// Step number (the pair noise is keyed on it).
+    pub step: u64,
+    /// Neighbour-list build count, the capture's build included (the re-sort schedule).
+    pub rebuilds: u64,
+    /// The Lees–Edwards protocol the simulation runs under.
+    pub shear: Shear,
 }
 
 /// The error `e` with its field renamed to `field` (for the checks [`Bonds`] does itself).

@@ -186,28 +186,6 @@ fn sheared_trajectory_is_the_same_on_one_and_two_threads() {
     }
 }
 
-/// A run restored from a checkpoint of a sheared run (the state after
-/// [`Simulation::resort_now`], the step and the rebuild count; the strain offset follows from
-/// the step and the protocol) continues with the same bits as the run that was never stopped.
-#[test]
-fn restored_sheared_run_continues_bit_identically() {
-    let shear = Shear::Oscillatory { amplitude: 0.8, omega: 0.7, start: 0.2 };
-    let (mut sys, dpd) = common::mixed_system(8.0, 21);
-    sys.thermalize(1.0, 21);
-    let settings =
-        Settings { dt: 0.01, threads: 2, seed: 21, bonded_pairs_interact: false, shear, ..Settings::default() };
-    let mut a = Simulation::new(sys, dpd.clone(), settings.clone()).unwrap();
-    a.run(170).unwrap();
-    a.resort_now();
-    let (saved, step, rebuilds) = (a.system.clone(), a.step(), a.neighbour_list().rebuilds());
-    assert!(saved.bx.shear_offset() != 0.0);
-    a.run(130).unwrap();
-    let mut b = Simulation::restore(saved, dpd, settings, step, rebuilds).unwrap();
-    b.run(130).unwrap();
-    assert_eq!(snapshot(&a), snapshot(&b), "the restored sheared run diverged");
-    assert_eq!(a.system.bx, b.system.bx);
-}
-
 /// Positions, velocities and forces in storage order, as bits.
 fn storage_bits(sim: &Simulation) -> Vec<[u64; 9]> {
     let p = &sim.system.particles;

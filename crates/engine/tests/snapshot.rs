@@ -1,11 +1,12 @@
 //! Engine snapshots: a system (particles, bonds, rigid bodies, a sheared box) goes to plain
 //! data, through JSON and back with the same bits, and inconsistent data is refused with the
-//! offending field named.
+//! offending field named; a simulation restored from its state continues bit for bit like the
+//! one never stopped, unsheared, sheared and with a shear switched on live.
 
 mod common;
 
 use biofilm_engine::simulation::Shear;
-use biofilm_engine::{Bond, NO_BODY, Settings, Simulation, System, SystemState};
+use biofilm_engine::{Bond, NO_BODY, Settings, Simulation, SimulationState, System, SystemState};
 
 /// A sheared polymer solution with two rigid shells, run 120 steps, with one bond added and
 /// one removed on the way (so the bond list is not in creation order).
@@ -101,4 +102,61 @@ fn system_from_state_names_what_is_inconsistent() {
         let e = System::from_state(state).unwrap_err().to_string();
         assert!(e.contains(&expect), "expected {expect:?} in: {e}");
     }
+}
+
+/// Runs the mixed system (bonds excluded from the pair force, two rigid shells) 170 steps
+/// under `shear`, switched to `live` at step 90 if given, with a bond added and one removed at
+/// step 90; captures its state through JSON; runs both it and the simulation restored from
+/// the text (given settings without shear) 130 steps more. Both must hold the same bits.
+fn continue_and_restore(shear: Shear, live: Option<Shear>) {
+    let (mut sys, dpd) = common::mixed_system(8.0, 21);
+    sys.thermalize(1.0, 21);
+    let settings =
+        Settings { dt: 0.01, threads: 2, seed: 21, bonded_pairs_interact: false, shear, ..Settings::default() };
+    let mut a = Simulation::new(sys, dpd.clone(), settings.clone()).unwrap();
+    a.run(90).unwrap();
+    if let Some(next) = live {
+        a.set_shear(next).unwrap();
+    }
+    a.system.bonds.add(0, 100, 0).unwrap();
+    a.system.bonds.remove(10, 11).unwrap();
+    a.run(80).unwrap();
+    let json = serde_json::to_string(&a.state()).unwrap();
+    a.run(130).unwrap();
+    let expect = live.unwrap_or(shear);
+    let state: SimulationState = serde_json::from_str(&json).unwrap();
+    assert_eq!((state.step, state.shear), (170, expect));
+    assert_eq!(state.system.bx.shear_offset != 0.0, expect != Shear::None, "the capture's offset");
+    let mut b = Simulation::from_state(state, dpd, Settings { shear: Shear::None, ..settings }).unwrap();
+    assert_eq!(b.shear(), expect, "the restored simulation must run under the saved protocol");
+    b.run(130).unwrap();
+    assert_eq!(a.system.bx.is_sheared(), expect != Shear::None);
+    assert_eq!(particle_bits(&a.system), particle_bits(&b.system), "the restored run diverged under {expect:?}");
+    assert_eq!(serde_json::to_string(&a.system.bodies).unwrap(), serde_json::to_string(&b.system.bodies).unwrap());
+    assert_eq!(a.system.bx, b.system.bx);
+    assert_eq!(a.step(), b.step());
+    assert_eq!(a.neighbour_list().rebuilds(), b.neighbour_list().rebuilds());
+    assert_eq!(serde_json::to_string(&a.thermo()).unwrap(), serde_json::to_string(&b.thermo()).unwrap());
+}
+
+#[test]
+fn restored_unsheared_run_continues_bit_identically() {
+    continue_and_restore(Shear::None, None);
+}
+
+#[test]
+fn restored_steady_sheared_run_continues_bit_identically() {
+    continue_and_restore(Shear::Steady { rate: 0.5, start: 0.0 }, None);
+}
+
+/// The offset at the capture (t = 1.7) is 0.8 sin(1.05) Lz, not zero.
+#[test]
+fn restored_oscillatory_sheared_run_continues_bit_identically() {
+    continue_and_restore(Shear::Oscillatory { amplitude: 0.8, omega: 0.7, start: 0.2 }, None);
+}
+
+/// The protocol switched on live at step 90 is part of the state.
+#[test]
+fn restored_run_keeps_a_shear_switched_on_live() {
+    continue_and_restore(Shear::None, Some(Shear::Oscillatory { amplitude: 0.8, omega: 0.7, start: 0.9 }));
 }
