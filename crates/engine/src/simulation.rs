@@ -260,7 +260,8 @@ impl Simulation {
     /// [`Self::new_at`] the forces are not recomputed (they were evaluated with half-step
     /// velocities that no longer exist) and the bodies do not place their beads again (that
     /// would round differently for beads wrapped since); the list is rebuilt sorted, as at
-    /// the capture, and the build count restored.
+    /// the capture, and the build count restored. The box's offset and jump are set from the
+    /// saved protocol at t = step · dt, as every step sets them (the saved bits for the run's dt).
     pub fn from_state(state: SimulationState, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
         let system = System::from_state(state.system)?;
         let settings = Settings { shear: state.shear, ..settings };
@@ -301,11 +302,12 @@ impl Simulation {
     /// step n (same thread pool, same list, no force evaluation).
     ///
     /// The forces of step n stay as they were evaluated, under the old protocol; the next step
-    /// is integrated under the new one (its first half kick uses those forces, the drift the
-    /// new velocity jump, and the forces of step n + 1 the new offset γ(t_{n+1}) Lz). The box's
-    /// offset and velocity jump are set from γ(t_n), γ̇(t_n) of the new protocol (zero for
-    /// [`Shear::None`]); no velocity is changed, so a flow switched on in a fluid at rest enters
-    /// through the boundaries and fills the box in the momentum diffusion time L²ρ/η.
+    /// is integrated under the new one: its first half kick uses those forces, and everything
+    /// after the drift (the box's offset and jump from γ(t_{n+1}), the rebuild test, the wraps,
+    /// the forces of step n + 1) follows the new protocol. Until then the box holds the new
+    /// protocol's γ(t_n) Lz and γ̇(t_n) Lz (zero for [`Shear::None`]). No velocity is changed,
+    /// so a flow switched on in a fluid at rest enters through the boundaries and fills the box
+    /// in the momentum diffusion time L²ρ/η.
     ///
     /// If the switch changes the strain (a protocol that started in the past, or a sheared one
     /// switched off), the list is rebuilt at once for the new offset: positions are wrapped
