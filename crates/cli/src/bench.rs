@@ -11,6 +11,11 @@ use anyhow::{Context, Result};
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
 use biofilm_engine::{Settings, Simulation};
+use biofilm_model::biofilm::Biofilm;
+use biofilm_model::builder;
+use biofilm_model::config::Config;
+use biofilm_model::operations::{CrosslinkUpdater, Sampler};
+use biofilm_model::run_loop::{RunLoop, RunState, StepBudget, Trigger};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 use std::time::Instant;
@@ -92,7 +97,7 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
     let spec = match workload {
         Workload::Solvent => FluidSpec::solvent(box_l, seed),
         Workload::Polymer => FluidSpec::polymer(box_l, seed),
-        Workload::Biofilm => anyhow::bail!("the biofilm workload is built by build_biofilm"),
+        Workload::Biofilm => anyhow::bail!("the biofilm workload is built by time_biofilm"),
     };
     let (mut sys, dpd) = spec.build()?;
     // in.polymer: special_bonds lj/coul 0 1 1 (bonded pairs feel no pair force).
@@ -119,87 +124,78 @@ fn peak_rss_bytes() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
-/// What the timed part of a benchmark drives: the engine alone, or the biofilm with its kinetics.
-trait Stepper {
-    /// Advances step number `k` (counted from the start of the warm-up).
-    fn step(&mut self, k: u64, measure: bool) -> Result<()>;
-    /// The simulation, for its observables and counters.
-    fn sim(&self) -> &Simulation;
-    /// Seconds spent in crosslink updates so far, for workloads that have them.
-    fn kinetics_s(&self) -> Option<f64> {
-        None
+/// Temperature and pressure summed over the measured steps.
+#[derive(Default, Serialize)]
+struct Tally {
+    temperature: f64,
+    pressure: f64,
+    samples: u64,
+}
+
+impl Tally {
+    fn add(&mut self, sim: &Simulation) {
+        let th = sim.thermo();
+        self.temperature += th.temperature;
+        self.pressure += th.pressure();
+        self.samples += 1;
     }
 }
 
-impl Stepper for Simulation {
-    fn step(&mut self, _: u64, measure: bool) -> Result<()> {
-        Ok(self.advance(measure)?)
-    }
-    fn sim(&self) -> &Simulation {
-        self
-    }
-}
-
-/// The default biofilm with a kinetics update every `n_g` steps, timing the updates.
-struct BiofilmStepper {
-    bio: biofilm_model::biofilm::Biofilm,
-    n_g: u64,
-    kinetics_s: f64,
-}
-
-impl Stepper for BiofilmStepper {
-    fn step(&mut self, k: u64, measure: bool) -> Result<()> {
-        self.bio.sim.advance(measure)?;
-        if k.is_multiple_of(self.n_g) {
-            let clock = Instant::now();
-            self.bio.update_crosslinks();
-            self.kinetics_s += clock.elapsed().as_secs_f64();
+/// The engine workloads: warm-up, then the timed steps with samples every `sample_every`.
+fn time_engine(args: &BenchArgs) -> Result<()> {
+    let mut sim = build(args).context("building the workload")?;
+    sim.run(args.warmup)?;
+    let rebuilds0 = sim.neighbour_list().rebuilds();
+    let mut tally = Tally::default();
+    let every = args.sample_every.max(1);
+    let start = Instant::now();
+    for k in args.warmup + 1..=args.warmup + args.steps {
+        let measure = k.is_multiple_of(every);
+        sim.advance(measure)?;
+        if measure {
+            tally.add(&sim);
         }
-        Ok(())
     }
-    fn sim(&self) -> &Simulation {
-        &self.bio.sim
-    }
-    fn kinetics_s(&self) -> Option<f64> {
-        Some(self.kinetics_s)
-    }
+    report(args, &sim, start.elapsed().as_secs_f64(), rebuilds0, &tally, None)
 }
 
-/// The default biofilm (`biofilm config`) with its box edge, seed, threads and skin from `args`.
-fn build_biofilm(args: &BenchArgs) -> Result<BiofilmStepper> {
-    use biofilm_model::config::Config;
+/// The default biofilm (`biofilm config`) with its box edge, seed, threads and skin from `args`,
+/// run by the model's run loop with its crosslink updater and a sampler; the kinetics' share of
+/// the timed wall time is reported.
+fn time_biofilm(args: &BenchArgs) -> Result<()> {
     let mut config = Config::default();
     config.bx.length = args.box_l;
     config.run.seed = args.seed;
     config.run.threads = args.threads;
     config.run.skin = args.skin;
     config.validate()?;
-    let bio = biofilm_model::biofilm::Biofilm::new(&config, biofilm_model::builder::build(&config)?)?;
-    Ok(BiofilmStepper { bio, n_g: config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?, kinetics_s: 0.0 })
+    let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
+    let mut tally = Tally::default();
+    let samples = Trigger::periodic(args.sample_every).from(args.warmup + 1);
+    let mut run = RunLoop::new(RunState::new(bio)).with(CrosslinkUpdater::new(&config)?).with(Sampler::new(
+        &mut tally,
+        samples,
+        |t: &mut Tally, s: &RunState| t.add(&s.bio.sim),
+    ));
+    run.run(args.warmup, &mut StepBudget::unlimited())?;
+    let (rebuilds0, kinetics0) = (run.state.bio.sim.neighbour_list().rebuilds(), run.state.kinetics_wall_s);
+    let start = Instant::now();
+    run.run(args.warmup + args.steps, &mut StepBudget::unlimited())?;
+    let wall = start.elapsed().as_secs_f64();
+    let state = run.into_state();
+    let kinetics = (state.kinetics_wall_s - kinetics0) / wall;
+    report(args, &state.bio.sim, wall, rebuilds0, &tally, Some(kinetics))
 }
 
-/// Warm-up, then the timed steps with samples every `sample_every`; prints the JSON result.
-fn time_and_report(args: &BenchArgs, stepper: &mut dyn Stepper) -> Result<()> {
-    for k in 1..=args.warmup {
-        stepper.step(k, false)?;
-    }
-    let rebuilds0 = stepper.sim().neighbour_list().rebuilds();
-    let kinetics0 = stepper.kinetics_s();
-    let every = args.sample_every.max(1);
-    let (mut t_sum, mut p_sum, mut samples) = (0.0, 0.0, 0u64);
-    let start = Instant::now();
-    for k in args.warmup + 1..=args.warmup + args.steps {
-        let measure = k.is_multiple_of(every);
-        stepper.step(k, measure)?;
-        if measure {
-            let th = stepper.sim().thermo();
-            t_sum += th.temperature;
-            p_sum += th.pressure();
-            samples += 1;
-        }
-    }
-    let wall = start.elapsed().as_secs_f64();
-    let sim = stepper.sim();
+/// Prints the JSON result of `wall` seconds of timed steps that ended in `sim`.
+fn report(
+    args: &BenchArgs,
+    sim: &Simulation,
+    wall: f64,
+    rebuilds0: u64,
+    tally: &Tally,
+    kinetics_fraction: Option<f64>,
+) -> Result<()> {
     let n = sim.system.particles.len();
     let rebuilds = sim.neighbour_list().rebuilds() - rebuilds0;
     let result = BenchResult {
@@ -214,11 +210,11 @@ fn time_and_report(args: &BenchArgs, stepper: &mut dyn Stepper) -> Result<()> {
         neighbour_rebuilds: rebuilds,
         steps_per_rebuild: args.steps as f64 / rebuilds.max(1) as f64,
         pairs_per_bead: sim.neighbour_list().pair_count() as f64 / n as f64,
-        temperature: t_sum / samples.max(1) as f64,
-        pressure: p_sum / samples.max(1) as f64,
-        samples,
+        temperature: tally.temperature / tally.samples.max(1) as f64,
+        pressure: tally.pressure / tally.samples.max(1) as f64,
+        samples: tally.samples,
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
-        kinetics_fraction: stepper.kinetics_s().zip(kinetics0).map(|(k, k0)| (k - k0) / wall),
+        kinetics_fraction,
         version: env!("CARGO_PKG_VERSION"),
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
@@ -229,7 +225,7 @@ fn time_and_report(args: &BenchArgs, stepper: &mut dyn Stepper) -> Result<()> {
 pub fn run(args: &BenchArgs) -> Result<()> {
     match args.workload {
         Workload::Biofilm if args.shear != 0.0 => anyhow::bail!("--shear is for the solvent and polymer workloads"),
-        Workload::Biofilm => time_and_report(args, &mut build_biofilm(args).context("building the biofilm")?),
-        _ => time_and_report(args, &mut build(args).context("building the workload")?),
+        Workload::Biofilm => time_biofilm(args),
+        _ => time_engine(args),
     }
 }

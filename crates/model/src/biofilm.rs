@@ -1,11 +1,11 @@
 //! A running biofilm: the engine simulation plus the crosslink kinetics applied to its bonds
-//! every τ_G, and the model's observables.
+//! every τ_G, and the model's observables. The crosslinks are the engine's bonds of types
+//! `crosslink_pp` and `crosslink_pb`: nothing else records who is bound to whom.
 
 use crate::builder::{Built, Role, bond_types};
 use crate::config::Config;
-use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, FREE, Link};
-use biofilm_engine::simulation::Shear;
-use biofilm_engine::{EngineError, Settings, Simulation};
+use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, Link};
+use biofilm_engine::{EngineError, Settings, Simulation, SimulationState};
 use serde::Serialize;
 
 /// The model's observables at one moment.
@@ -71,26 +71,11 @@ impl Biofilm {
     }
 
     /// Continues from a checkpoint: `built` is the freshly built model of `config` (for the
-    /// roles and pair force; its system is not used), `state` the saved system, `step`/`rebuilds`
-    /// the engine's counters, `partners` and `window` the kinetics' state, `shear` the
-    /// Lees–Edwards protocol the saved simulation ran under.
-    pub fn restore(
-        config: &Config,
-        built: Built,
-        state: biofilm_engine::System,
-        (step, rebuilds): (u64, u64),
-        partners: &[u32],
-        window: u64,
-        shear: Shear,
-    ) -> Result<Self, EngineError> {
-        let settings = Settings { shear, ..engine_settings(config) };
-        let sim = Simulation::restore(state, built.dpd, settings, step, rebuilds)?;
+    /// roles and pair force; its system is not used), `state` the saved simulation (its shear
+    /// protocol included), `window` the index of the next kinetics window.
+    pub fn restore(config: &Config, built: Built, state: SimulationState, window: u64) -> Result<Self, EngineError> {
+        let sim = Simulation::from_state(state, built.dpd, engine_settings(config))?;
         let mut bio = Self::with_simulation(config, built.roles, sim);
-        for (a, &b) in partners.iter().enumerate() {
-            if b != FREE && (a as u32) < b {
-                bio.kinetics.set_partner(a as u32, b);
-            }
-        }
         bio.window = window;
         Ok(bio)
     }
@@ -112,15 +97,6 @@ impl Biofilm {
         }
     }
 
-    /// Switches the Lees–Edwards shear protocol from the current step on (the forces are
-    /// evaluated afresh with the new settings; the crosslinks and their kinetics carry over).
-    pub fn set_shear(self, shear: Shear) -> Result<Self, EngineError> {
-        let Biofilm { sim, config, roles, kinetics, window, chains } = self;
-        let (system, dpd, step) = sim.into_parts();
-        let sim = Simulation::new_at(system, dpd, Settings { shear, ..engine_settings(&config) }, step)?;
-        Ok(Biofilm { sim, config, roles, kinetics, window, chains })
-    }
-
     /// Index of the next kinetics window.
     pub fn window(&self) -> u64 {
         self.window
@@ -131,7 +107,7 @@ impl Biofilm {
         &self.roles
     }
 
-    /// The kinetics (partners of every linker).
+    /// The kinetics' rate law and scheme.
     pub fn kinetics(&self) -> &Crosslinker {
         &self.kinetics
     }
@@ -173,21 +149,27 @@ impl Biofilm {
         out
     }
 
-    /// The current crosslinks with their lengths, by increasing tag.
+    /// The current crosslinks (the engine's crosslink bonds) with their lengths, by increasing
+    /// first tag (the order of the bond list depends on past removals; the kinetics must not).
     pub fn links(&self) -> Vec<Link> {
-        let partner = self.kinetics.partners();
-        (0..partner.len() as u32)
-            .filter(|&a| partner[a as usize] != FREE && partner[a as usize] > a)
-            .map(|a| {
-                let b = partner[a as usize];
-                Link {
-                    a,
-                    b,
-                    channel: self.channel(a, b).expect("crosslink between linkers"),
-                    length: self.distance(a, b),
-                }
+        let mut links: Vec<Link> = self
+            .sim
+            .system
+            .bonds
+            .list()
+            .iter()
+            .filter_map(|bond| {
+                let channel = match bond.kind {
+                    bond_types::CROSSLINK_PP => Channel::PolymerPolymer,
+                    bond_types::CROSSLINK_PB => Channel::PolymerBacterium,
+                    _ => return None,
+                };
+                let (a, b) = (bond.a.min(bond.b), bond.a.max(bond.b));
+                Some(Link { a, b, channel, length: self.distance(a, b) })
             })
-            .collect()
+            .collect();
+        links.sort_by_key(|l| l.a);
+        links
     }
 
     /// One kinetics update: runs the window and applies its events to the bonds.

@@ -164,7 +164,7 @@ fn rotation_to(a: [f64; 3]) -> [[f64; 3]; 3] {
 pub fn build(config: &Config) -> Result<Built, BuildError> {
     let bx = PeriodicBox::cubic(config.bx.length, 2.0)?;
     let l = config.bx.length;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(config.run.seed ^ 0x0062_7569_6c64_6572);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(crate::rng_streams::build(config.run.seed));
     let names = ["S", "P", "B", "BS"];
     let mut sys = System::new(bx, names.iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect())?;
     let i = &config.interactions;

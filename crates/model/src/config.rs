@@ -114,7 +114,9 @@ pub struct Crosslinks {
     pub e_pb: f64,
     /// Activation energy E_a (kBT).
     pub e_a: f64,
-    /// Update interval τ_G (τ0); must be a whole number of time steps.
+    /// Update interval τ_G (τ0); must be a whole number of time steps. The kinetics runs from
+    /// the first step on, in equilibration too, at every multiple of τ_G (every protocol:
+    /// `run`, sweeps, `rheo`, `bench`).
     pub tau_g: f64,
     /// Smallest distance at which a crosslink can form (rc).
     pub r_min: f64,
@@ -138,9 +140,10 @@ pub struct Run {
     pub dt: f64,
     /// Verlet skin (rc); a performance setting, results do not depend on it.
     pub skin: f64,
-    /// Equilibration without crosslinks (τ0).
+    /// Equilibration (τ0): the crosslink kinetics already runs; plateau values are taken from
+    /// production only.
     pub equilibration: f64,
-    /// Production with crosslink kinetics (τ0).
+    /// Production (τ0), where the steady state is looked for.
     pub production: f64,
     /// Interval of the CSV time series (τ0).
     pub thermo_every: f64,
@@ -506,7 +509,11 @@ impl Config {
                     ("e_pp", self.crosslinks.e_pp.into(), "binding energy E_e of polymer–polymer crosslinks (kBT)"),
                     ("e_pb", self.crosslinks.e_pb.into(), "binding energy E_e of polymer–bacterium crosslinks (kBT)"),
                     ("e_a", self.crosslinks.e_a.into(), "activation energy E_a (kBT)"),
-                    ("tau_g", self.crosslinks.tau_g.into(), "update interval τ_G (τ0), a whole number of steps"),
+                    (
+                        "tau_g",
+                        self.crosslinks.tau_g.into(),
+                        "update interval τ_G (τ0), a whole number of steps; windows at every multiple of τ_G from the start, equilibration included",
+                    ),
                     ("r_min", self.crosslinks.r_min.into(), "smallest distance at which a crosslink forms (rc)"),
                     (
                         "r_max",
@@ -544,8 +551,12 @@ impl Config {
                 vec![
                     ("dt", self.run.dt.into(), "time step (τ0)"),
                     ("skin", self.run.skin.into(), "Verlet skin (rc); performance only"),
-                    ("equilibration", self.run.equilibration.into(), "equilibration without crosslinks (τ0)"),
-                    ("production", self.run.production.into(), "production with crosslink kinetics (τ0)"),
+                    (
+                        "equilibration",
+                        self.run.equilibration.into(),
+                        "equilibration (τ0), crosslink kinetics running; plateau values come from production only",
+                    ),
+                    ("production", self.run.production.into(), "production (τ0), where the steady state is looked for"),
                     ("thermo_every", self.run.thermo_every.into(), "interval of the CSV time series (τ0)"),
                     ("trajectory_every", self.run.trajectory_every.into(), "interval of trajectory frames (τ0)"),
                     (

@@ -20,6 +20,7 @@
 //! generator seeded by (seed, window index), so a resumed run draws the same ones.
 
 use crate::config::{Crosslinks, Scheme};
+use crate::rng_streams;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -138,7 +139,9 @@ impl Rates {
     }
 }
 
-/// The kinetic Monte Carlo of the crosslinks: who holds a crosslink with whom.
+/// The kinetic Monte Carlo of the crosslinks. It holds no crosslinks of its own: each window
+/// is given the existing ones ([`Link`]s, read from the engine's bonds, the one record of who
+/// is bound to whom) and returns the events to apply to them.
 #[derive(Clone, Debug)]
 pub struct Crosslinker {
     rates: Rates,
@@ -148,6 +151,7 @@ pub struct Crosslinker {
     events_per_window: usize,
     r_break: f64,
     seed: u64,
+    /// Scratch: the partner of each tag during a window ([`FREE`] outside windows).
     partner: Vec<u32>,
 }
 
@@ -199,34 +203,33 @@ impl Crosslinker {
         &self.rates
     }
 
-    /// Partner of each tag, or [`FREE`].
-    pub fn partners(&self) -> &[u32] {
-        &self.partner
-    }
-
-    /// Restores the partners (from a checkpoint, or when crosslinks are set up by hand).
-    pub fn set_partner(&mut self, a: u32, b: u32) {
-        self.partner[a as usize] = b;
-        self.partner[b as usize] = a;
-    }
-
     fn is_free(&self, t: u32) -> bool {
         self.partner[t as usize] == FREE
     }
 
     /// Runs window number `window`: forced breakage, then the scheme's events. `candidates` are
-    /// the eligible pairs by type and distance (busy or not), `links` the existing crosslinks,
-    /// each with its length now. Returns the events in the order they happened; the partners
-    /// are already updated.
+    /// the eligible pairs by type and distance (busy or not), `links` the existing crosslinks
+    /// (at most one per linker), each with its length now. Returns the events in the order they
+    /// happened, for the caller to apply to the bonds.
     pub fn window(&mut self, window: u64, candidates: &[Candidate], links: &[Link]) -> Vec<Event> {
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(
-            self.seed ^ window.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x6b69_6e65_7469_6373,
-        );
+        for l in links {
+            debug_assert!(self.is_free(l.a) && self.is_free(l.b), "linker of {l:?} holds two crosslinks");
+            self.partner[l.a as usize] = l.b;
+            self.partner[l.b as usize] = l.a;
+        }
+        let events = self.run_window(window, candidates, links);
+        for t in links.iter().flat_map(|l| [l.a, l.b]).chain(candidates.iter().flat_map(|c| [c.a, c.b])) {
+            self.partner[t as usize] = FREE;
+        }
+        events
+    }
+
+    fn run_window(&mut self, window: u64, candidates: &[Candidate], links: &[Link]) -> Vec<Event> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(rng_streams::kinetics_window(self.seed, window));
         let mut events = Vec::new();
         // Existing crosslinks: forced breakage first, the rest with frozen breakage propensities.
         let mut alive: Vec<(Link, f64)> = Vec::with_capacity(links.len());
         for &l in links {
-            debug_assert_eq!(self.partner[l.a as usize], l.b);
             if l.length > self.r_break {
                 self.partner[l.a as usize] = FREE;
                 self.partner[l.b as usize] = FREE;
@@ -348,20 +351,47 @@ mod tests {
         Crosslinks { scheme, ..Crosslinks::default() }
     }
 
+    /// The crosslinks held, as the engine's bonds would hold them: each window's events applied
+    /// in order, checking that a creation joins two free linkers and a breakage a held pair.
+    struct Held(Vec<u32>);
+
+    impl Held {
+        fn apply(&mut self, events: &[Event]) {
+            for e in events {
+                let (a, b) = (e.a as usize, e.b as usize);
+                match e.kind {
+                    EventKind::Create => {
+                        assert!(self.0[a] == FREE && self.0[b] == FREE, "{e:?} joins a busy linker");
+                        (self.0[a], self.0[b]) = (e.b, e.a);
+                    }
+                    EventKind::Break | EventKind::Forced => {
+                        assert!(self.0[a] == e.b && self.0[b] == e.a, "{e:?} breaks a pair not held");
+                        (self.0[a], self.0[b]) = (FREE, FREE);
+                    }
+                }
+            }
+        }
+
+        /// The held pairs as links of `channel` and length `l`, by increasing first tag.
+        fn links(&self, channel: Channel, l: f64) -> Vec<Link> {
+            (0..self.0.len() as u32)
+                .filter(|&t| self.0[t as usize] != FREE && self.0[t as usize] > t)
+                .map(|t| Link { a: t, b: self.0[t as usize], channel, length: l })
+                .collect()
+        }
+    }
+
     /// Runs `windows` windows over `m` isolated pairs (tags 2k, 2k+1) held at length `l` in
     /// `channel`, returning the bonded fraction sampled at each window's end.
     fn occupancy(c: &Crosslinks, m: usize, l: f64, channel: Channel, windows: u64, seed: u64) -> Vec<f64> {
         let mut x = Crosslinker::new(c, 2 * m, seed);
+        let mut held = Held(vec![FREE; 2 * m]);
         let cands: Vec<Candidate> =
             (0..m as u32).map(|k| Candidate { a: 2 * k, b: 2 * k + 1, channel, length: l }).collect();
         let mut out = Vec::with_capacity(windows as usize);
         for w in 0..windows {
-            let links: Vec<Link> = (0..m as u32)
-                .filter(|&k| x.partners()[2 * k as usize] != FREE)
-                .map(|k| Link { a: 2 * k, b: 2 * k + 1, channel, length: l })
-                .collect();
-            x.window(w, &cands, &links);
-            out.push(x.partners().iter().step_by(2).filter(|&&p| p != FREE).count() as f64 / m as f64);
+            held.apply(&x.window(w, &cands, &held.links(channel, l)));
+            out.push(held.0.iter().step_by(2).filter(|&&p| p != FREE).count() as f64 / m as f64);
         }
         out
     }
@@ -420,7 +450,8 @@ mod tests {
     fn forced_breakage_and_one_crosslink_per_linker() {
         let c = settings(Scheme::Ssa);
         let mut x = Crosslinker::new(&c, 6, 1);
-        x.set_partner(0, 1);
+        let mut held = Held(vec![FREE; 6]);
+        (held.0[0], held.0[1]) = (1, 0);
         // 0 and 2 compete for 1 … all pairs among six linkers, both channels.
         let mut cands = Vec::new();
         for a in 0..6u32 {
@@ -428,20 +459,16 @@ mod tests {
                 cands.push(Candidate { a, b, channel: Channel::PolymerPolymer, length: 0.5 });
             }
         }
-        let events = x.window(0, &cands, &[Link { a: 0, b: 1, channel: Channel::PolymerPolymer, length: 1.2 }]);
+        let events = x.window(0, &cands, &held.links(Channel::PolymerPolymer, 1.2));
         assert_eq!(events[0].kind, EventKind::Forced);
+        held.apply(&events);
+        let mut created = 0;
         for w in 1..200 {
-            let links: Vec<Link> = (0..6u32)
-                .filter(|&t| x.partners()[t as usize] != FREE && x.partners()[t as usize] > t)
-                .map(|t| Link { a: t, b: x.partners()[t as usize], channel: Channel::PolymerPolymer, length: 0.5 })
-                .collect();
-            x.window(w, &cands, &links);
-            for t in 0..6 {
-                let p = x.partners()[t];
-                if p != FREE {
-                    assert_eq!(x.partners()[p as usize], t as u32, "partners must be mutual");
-                }
-            }
+            // `apply` checks that no linker is given a second crosslink.
+            let events = x.window(w, &cands, &held.links(Channel::PolymerPolymer, 0.5));
+            created += events.iter().filter(|e| e.kind == EventKind::Create).count();
+            held.apply(&events);
         }
+        assert!(created > 0, "no crosslink formed in 199 windows: the check above saw nothing");
     }
 }

@@ -19,8 +19,10 @@
 use crate::biofilm::Biofilm;
 use crate::builder::{self, bond_types};
 use crate::config::Config;
+use crate::operations::{CrosslinkUpdater, Sampler, StartShear};
+use crate::rng_streams;
+use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
 use crate::runner::{write_atomic, write_version};
-use crate::snapshot::Snapshot;
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::rheology::{MultiTau, cycle_moduli, integral, moduli_from_relaxation};
 use biofilm_analysis::stats::block_mean_err;
@@ -223,28 +225,11 @@ impl Series {
     }
 }
 
-/// Steps a process may still take before it stops as a kill would (testing resume).
-#[derive(Clone, Copy, Debug)]
-struct StepBudget(Option<u64>);
-
-impl StepBudget {
-    /// Spends one step; false when none is left.
-    fn take(&mut self) -> bool {
-        match &mut self.0 {
-            None => true,
-            Some(0) => false,
-            Some(n) => {
-                *n -= 1;
-                true
-            }
-        }
-    }
-}
-
-/// One replica's measurement: from a freshly built system (seed `run.seed + replica`),
-/// `eq` equilibration steps, then `steps` steps under `shear` (from step `eq` on; `Shear::None`
-/// leaves the system unsheared), calling `sample` every `every` of them. The crosslink
-/// kinetics run throughout.
+/// One replica's measurement: from a freshly built system (seed
+/// [`rng_streams::rheology_replica`]), `eq` equilibration steps, then `steps` steps under
+/// `shear` (switched on live at step `eq`; `Shear::None` leaves the system unsheared), sampled
+/// every `every` of them. The crosslink kinetics run throughout, on the one schedule of
+/// [`CrosslinkUpdater`].
 struct Unit {
     replica: usize,
     eq: u64,
@@ -253,64 +238,47 @@ struct Unit {
     shear: Shear,
 }
 
-/// A unit's checkpoint: the simulation and what the unit has recorded so far.
-#[derive(Serialize, Deserialize)]
-struct UnitCheckpoint<R> {
-    snapshot: Snapshot,
-    record: R,
-}
-
-/// Runs `unit`, continuing from `ckpt` if it exists and writing it every
-/// `run.checkpoint_every`; None when `budget` ran out first (the checkpoint then holds the
-/// last saved state). A continued unit takes the same steps, bit for bit, as one never stopped.
+/// Runs `unit` in the [`RunLoop`] (crosslink updater, shear start, the sampler recording into
+/// `record`), continuing from `ckpt` if it exists and writing it every `run.checkpoint_every`;
+/// None when `budget` ran out first (the checkpoint then holds the last saved state). A
+/// continued unit takes the same steps, bit for bit, as one never stopped: the shear protocol
+/// comes back with the simulation's state.
 fn measure<R: Serialize + DeserializeOwned>(
     config: &Config,
     unit: &Unit,
     mut record: R,
-    mut sample: impl FnMut(&mut R, &Biofilm),
+    sample: impl FnMut(&mut R, &RunState),
     ckpt: &Path,
     budget: &mut StepBudget,
 ) -> Result<Option<R>> {
     let mut cfg = config.clone();
-    cfg.run.seed = config.run.seed.wrapping_add(unit.replica as u64);
+    cfg.run.seed = rng_streams::rheology_replica(config.run.seed, unit.replica);
     let built = builder::build(&cfg)?;
-    let mut bio = if ckpt.exists() {
-        let text = std::fs::read_to_string(ckpt).with_context(|| format!("reading {}", ckpt.display()))?;
-        let saved: UnitCheckpoint<R> =
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", ckpt.display()))?;
-        record = saved.record;
-        let sheared = saved.snapshot.step() >= unit.eq;
-        saved.snapshot.restore(&cfg, built, if sheared { unit.shear } else { Shear::None })?
+    let fresh = !ckpt.exists();
+    let state = if fresh {
+        RunState::new(Biofilm::new(&cfg, built)?)
     } else {
-        let bio = Biofilm::new(&cfg, built)?;
-        if unit.eq == 0 && unit.shear != Shear::None { bio.set_shear(unit.shear)? } else { bio }
+        let ck = Checkpoint::read(ckpt)?;
+        record = serde_json::from_value(ck.operation("sampler"))
+            .with_context(|| format!("{}: the sampler's record", ckpt.display()))?;
+        ck.restore(&cfg, built)?
     };
-    let n_g = cfg.steps("crosslinks.tau_g", cfg.crosslinks.tau_g)?.max(1);
     let ckpt_every = cfg.steps("run.checkpoint_every", cfg.run.checkpoint_every)?.max(1);
     let end = unit.eq + unit.steps;
-    while bio.sim.step() < end {
-        if !budget.take() {
-            return Ok(None);
-        }
-        let k = bio.sim.step() + 1;
-        let measured = k > unit.eq && (k - unit.eq).is_multiple_of(unit.every);
-        bio.sim.advance(measured)?;
-        if k.is_multiple_of(n_g) {
-            bio.update_crosslinks();
-        }
-        if k == unit.eq && unit.shear != Shear::None {
-            bio = bio.set_shear(unit.shear)?;
-        }
-        if measured {
-            sample(&mut record, &bio);
-        }
-        if k.is_multiple_of(ckpt_every) && k < end {
-            let saved = UnitCheckpoint { snapshot: Snapshot::capture(&mut bio), record };
-            write_atomic(ckpt, &serde_json::to_string(&saved)?)?;
-            record = saved.record;
-        }
+    let every = Trigger::periodic(unit.every).with_phase(unit.eq % unit.every.max(1)).from(unit.eq + 1);
+    let mut run = RunLoop::new(state).with(CrosslinkUpdater::new(&cfg)?);
+    if unit.shear != Shear::None {
+        run = run.with(StartShear::new(unit.eq, unit.shear));
     }
-    Ok(Some(record))
+    let mut run = run
+        .with(Sampler::new(&mut record, every, sample))
+        .checkpoint_to(ckpt.to_path_buf(), Trigger::periodic(ckpt_every).from(1).until(end.saturating_sub(1)));
+    if fresh {
+        run.begin()?;
+    }
+    let finished = run.run(end, budget)?;
+    drop(run);
+    Ok(finished.then_some(record))
 }
 
 /// A unit's result: read back (`decode`) from `done` if an earlier process finished the unit,
@@ -352,7 +320,8 @@ fn sheared_series(
     let t0 = eq as f64 * dt;
     let unit = Unit { replica, eq, steps: (time / dt).round() as u64, every, shear: shear(t0) };
     let fresh = Series { parts: vec![Vec::new(); part_names().len()], ..Series::default() };
-    let sample = |series: &mut Series, b: &Biofilm| {
+    let sample = |series: &mut Series, s: &RunState| {
+        let b = &s.bio;
         let th = b.sim.thermo();
         series.time.push(b.sim.time() - t0);
         series.strain.push(b.sim.strain().0);
@@ -553,7 +522,8 @@ fn green_kubo(
         let eq = (protocol.equilibration / dt).round() as u64;
         let steps = block_steps * protocol.gk_blocks as u64;
         let unit = Unit { replica: r, eq, steps, every: 1, shear: Shear::None };
-        let sample = |rec: &mut GkRecord, b: &Biofilm| {
+        let sample = |rec: &mut GkRecord, s: &RunState| {
+            let b = &s.bio;
             let (volume, kt) = (b.sim.system.bx.volume(), b.sim.dpd().kt());
             let p = b.sim.thermo().pressure_tensor().0;
             rec.correlator.add(&[p[3], p[4], p[5]]);

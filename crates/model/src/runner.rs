@@ -10,18 +10,15 @@
 //! alone.
 
 use crate::biofilm::{Biofilm, Observables};
-use crate::builder::{self, BuildReport, bond_types};
+use crate::builder::{self, BuildReport};
 use crate::config::Config;
-use crate::snapshot::Snapshot;
+use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, TimeseriesWriter, TrajectoryWriter};
+use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::stats::{EQUILIBRATION_CANDIDATES, Estimate, detect_equilibration, estimate_from, mean_stderr};
-use biofilm_engine::gsd::GsdWriter;
-use biofilm_engine::simulation::Shear;
-use serde::{Deserialize, Serialize};
-use std::fs::{self, File, OpenOptions};
-use std::io::Write;
+use serde::Serialize;
+use std::fs;
 use std::path::Path;
-use std::time::Instant;
 
 /// Writes `text` to `path` atomically (temporary file, then rename).
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
@@ -35,19 +32,6 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 pub fn write_version(dir: &Path) -> Result<()> {
     let v = serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") });
     write_atomic(&dir.join("version.json"), &serde_json::to_string_pretty(&v)?)
-}
-
-/// Everything needed to continue a run exactly: the simulation's state and the length of
-/// each output file when it was taken.
-#[derive(Serialize, Deserialize)]
-struct Checkpoint {
-    #[serde(flatten)]
-    state: Snapshot,
-    timeseries_bytes: u64,
-    events_bytes: u64,
-    trajectory_frames: u64,
-    kinetics_wall_s: f64,
-    wall_s: f64,
 }
 
 /// A plateau value: the mean over the steady-state window with its autocorrelation-corrected error.
@@ -191,7 +175,7 @@ pub struct Summary {
 pub const CSV_HEADER: &str =
     "step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,anchored_bacteria";
 
-fn csv_row(o: &Observables) -> String {
+pub(crate) fn csv_row(o: &Observables) -> String {
     format!(
         "{},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{:.6},{:.6},{:.6},{}",
         o.step,
@@ -210,16 +194,6 @@ fn csv_row(o: &Observables) -> String {
     )
 }
 
-fn open_truncated(path: &Path, len: u64) -> Result<File> {
-    let f =
-        OpenOptions::new().read(true).write(true).open(path).with_context(|| format!("opening {}", path.display()))?;
-    f.set_len(len)?;
-    let mut f = f;
-    use std::io::Seek;
-    f.seek(std::io::SeekFrom::End(0))?;
-    Ok(f)
-}
-
 /// What a run tells its caller while it goes.
 pub enum Report<'a> {
     /// The system was built (or rebuilt for a resume): its counts.
@@ -233,6 +207,10 @@ pub type Progress<'a> = &'a mut dyn FnMut(Report);
 
 /// Runs (or, with `resume`, continues) the run of `config` in `out`. `stop_after` ends the
 /// session after that many steps in total without writing a summary, as a kill would.
+///
+/// The run is the [`RunLoop`] with, in this order, the crosslink updater, the events, trajectory
+/// and time-series writers and the progress reporter, and a checkpoint every
+/// `run.checkpoint_every` before the last step.
 pub fn run(
     config: &Config,
     out: &Path,
@@ -243,23 +221,20 @@ pub fn run(
     let n_eq = config.steps("run.equilibration", config.run.equilibration)?;
     let n_prod = config.steps("run.production", config.run.production)?;
     let total = n_eq + n_prod;
-    let every = config.steps("run.thermo_every", config.run.thermo_every)?.max(1);
-    let n_g = config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?.max(1);
-    let frame_every = config.steps("run.trajectory_every", config.run.trajectory_every)?.max(1);
     let ckpt_every = config.steps("run.checkpoint_every", config.run.checkpoint_every)?.max(1);
-    let (paths, ckpt_path) =
-        ([out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")], out.join("checkpoint.json"));
+    let [series, events, trajectory] = [out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")];
+    let ckpt_path = out.join("checkpoint.json");
     let built = builder::build(config)?;
     let report = built.report.clone();
     progress(Report::Built(&report));
-    let (mut bio, mut series, mut events_log, mut trajectory, mut kinetics_wall, mut wall_before) = if resume {
-        let text = fs::read_to_string(&ckpt_path).with_context(|| format!("reading {}", ckpt_path.display()))?;
-        let ck: Checkpoint = serde_json::from_str(&text).with_context(|| format!("parsing {}", ckpt_path.display()))?;
-        let bio = ck.state.restore(config, built, Shear::None)?;
-        let series = open_truncated(&paths[0], ck.timeseries_bytes)?;
-        let events = open_truncated(&paths[1], ck.events_bytes)?;
-        let gsd = GsdWriter::append_keeping(&paths[2], ck.trajectory_frames)?;
-        (bio, series, events, gsd, ck.kinetics_wall_s, ck.wall_s)
+    let report_step = ProgressReporter::new(|k, o: Option<&Observables>| progress(Report::Step(k, total, o)));
+    let mut run = if resume {
+        let ck = Checkpoint::read(&ckpt_path)?;
+        RunLoop::new(ck.restore(config, built)?)
+            .with(CrosslinkUpdater::new(config)?)
+            .with(EventsWriter::resume(&events, config, &ck.operation("events"))?)
+            .with(TrajectoryWriter::resume(&trajectory, config, &ck.operation("trajectory"))?)
+            .with(TimeseriesWriter::resume(&series, config, &ck.operation("timeseries"))?)
     } else {
         if out.join("summary.json").exists() || ckpt_path.exists() {
             bail!("{} already holds a run; continue it with --resume or choose another --out", out.display());
@@ -267,73 +242,23 @@ pub fn run(
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         write_atomic(&out.join("config.toml"), &config.documented_toml())?;
         write_version(out)?;
-        let bio = Biofilm::new(config, built)?;
-        let mut series = File::create(&paths[0])?;
-        writeln!(series, "{CSV_HEADER}")?;
-        let mut events = File::create(&paths[1])?;
-        writeln!(events, "time,kind,channel,a,b,length")?;
-        let mut gsd = GsdWriter::create(&paths[2], concat!("biofilm ", env!("CARGO_PKG_VERSION")))?;
-        gsd.write_frame(0, &bio.sim.system, &bond_types::NAMES)?;
-        (bio, series, events, gsd, 0.0, 0.0)
-    };
-    let start = Instant::now();
-    let first = bio.sim.step() + 1;
-    let last = stop_after.map_or(total, |s| s.min(total));
-    for k in first..=last {
-        let sample = k % every == 0;
-        bio.sim.advance(sample)?;
-        if k > n_eq && (k - n_eq) % n_g == 0 {
-            let t0 = bio.sim.time();
-            let clock = Instant::now();
-            let events = bio.update_crosslinks();
-            kinetics_wall += clock.elapsed().as_secs_f64();
-            for e in events {
-                writeln!(
-                    events_log,
-                    "{:.4},{:?},{},{},{},{:.4}",
-                    t0 + e.offset,
-                    e.kind,
-                    e.channel.name(),
-                    e.a,
-                    e.b,
-                    e.length
-                )?;
-            }
-        }
-        if k % frame_every == 0 {
-            trajectory.write_frame(k, &bio.sim.system, &bond_types::NAMES)?;
-        }
-        let o = if sample {
-            let o = bio.observables();
-            writeln!(series, "{}", csv_row(&o))?;
-            Some(o)
-        } else {
-            None
-        };
-        if k % ckpt_every == 0 && k < total {
-            series.flush()?;
-            events_log.flush()?;
-            series.sync_data()?;
-            events_log.sync_data()?;
-            let ck = Checkpoint {
-                state: Snapshot::capture(&mut bio),
-                timeseries_bytes: series.metadata()?.len(),
-                events_bytes: events_log.metadata()?.len(),
-                trajectory_frames: trajectory.frames(),
-                kinetics_wall_s: kinetics_wall,
-                wall_s: wall_before + start.elapsed().as_secs_f64(),
-            };
-            write_atomic(&ckpt_path, &serde_json::to_string(&ck)?)?;
-        }
-        progress(Report::Step(k, total, o.as_ref()));
+        let mut run = RunLoop::new(RunState::new(Biofilm::new(config, built)?))
+            .with(CrosslinkUpdater::new(config)?)
+            .with(EventsWriter::create(&events, config)?)
+            .with(TrajectoryWriter::create(&trajectory, config)?)
+            .with(TimeseriesWriter::create(&series, config)?);
+        run.begin()?;
+        run
     }
-    series.flush()?;
-    events_log.flush()?;
+    .with(report_step)
+    .checkpoint_to(ckpt_path, Trigger::periodic(ckpt_every).from(1).until(total.saturating_sub(1)));
+    let last = stop_after.map_or(total, |s| s.min(total));
+    run.run(last, &mut StepBudget::unlimited())?;
+    let state = run.into_state();
     if last < total {
         return Ok(None);
     }
-    wall_before += start.elapsed().as_secs_f64();
-    let summary = summarise(out, config, report, total, wall_before, kinetics_wall)?;
+    let summary = summarise(out, config, report, total, state.wall_s(), state.kinetics_wall_s)?;
     write_atomic(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
     Ok(Some(summary))
 }

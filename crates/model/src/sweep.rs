@@ -29,6 +29,7 @@
 
 use crate::config::Config;
 use crate::rheo::Protocol;
+use crate::rng_streams;
 use crate::runner::{self, Report, write_atomic};
 use anyhow::{Context, Result, anyhow, bail};
 use biofilm_analysis::stats::combine_replicas;
@@ -136,23 +137,6 @@ pub struct Job {
     pub config: Config,
     /// Its run directory.
     pub dir: PathBuf,
-}
-
-/// The seed of replica `replica` of point `point`: SplitMix64 of the three, so runs are
-/// independent across points and replicas and the same on every machine.
-pub fn derive_seed(master: u64, point: usize, replica: usize) -> u64 {
-    let mut z = master;
-    for v in [point as u64, replica as u64] {
-        z = splitmix64(z ^ splitmix64(v.wrapping_add(0x9E37_79B9_7F4A_7C15)));
-    }
-    z >> 1 // keep it a positive TOML integer
-}
-
-fn splitmix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 fn axis_values(key: &str, spec: &toml::Value) -> Result<Vec<toml::Value>> {
@@ -302,7 +286,7 @@ impl Sweep {
         for point in (0..self.n_points()).filter(|p| only_point.is_none_or(|q| q == *p)) {
             let config = self.point_config(point)?;
             for replica in 0..self.replicas {
-                let seed = derive_seed(self.seed, point, replica);
+                let seed = rng_streams::sweep_replica(self.seed, point, replica);
                 let mut config = config.clone();
                 config.run.seed = seed;
                 let dir = out.join("runs").join(format!("p{point:04}-r{replica:02}"));
@@ -777,7 +761,7 @@ mod tests {
         seeds.sort();
         seeds.dedup();
         assert_eq!(seeds.len(), 24, "every run has its own seed");
-        assert_eq!(jobs[15].config.run.seed, derive_seed(7, 7, 1));
+        assert_eq!(jobs[15].config.run.seed, crate::rng_streams::sweep_replica(7, 7, 1));
         // The resolved file describes the same sweep.
         let again = Sweep::from_toml(&s.resolved_toml().replace("base.toml", "b.toml"), Path::new("/nonexistent"));
         assert!(again.unwrap_err().to_string().contains("b.toml"), "base is looked up next to the file");

@@ -60,3 +60,27 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     assert!(runner::run(&c, &a, false, None, &mut quiet).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The one kinetics schedule as a run applies it: windows at every multiple of τ_G from the
+/// first step on, equilibration included (the `paper` scheme logs its events at the window's
+/// time), and the summary counts every event the log holds.
+#[test]
+fn crosslinks_run_from_the_first_window_on() {
+    let dir = common::fresh("schedule-test");
+    let mut c = config();
+    c.run.production = 4.0;
+    c.run.thermo_every = 0.1;
+    c.crosslinks.scheme = biofilm_model::config::Scheme::Paper;
+    c.crosslinks.events_per_window = 5;
+    let summary = runner::run(&c, &dir, false, None, &mut |_| {}).unwrap().expect("finished");
+    let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+    let times: Vec<f64> = events.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(times.len(), summary.events_created + summary.events_broken + summary.events_forced);
+    // Windows at 0.5, 1.0, …, 6.0: 12 of them, 5 events each (fewer only if nothing is eligible).
+    let windows: std::collections::BTreeSet<u64> = times.iter().map(|t| (t / 0.5).round() as u64).collect();
+    assert!(times.iter().all(|t| ((t / 0.5).round() * 0.5 - t).abs() < 1e-9), "an event off the window times");
+    assert_eq!(windows.first(), Some(&1), "the first window is at τ_G");
+    assert_eq!(windows.iter().filter(|&&w| w <= 4).count(), 4, "windows in equilibration (t ≤ 2): {windows:?}");
+    assert_eq!(windows.last(), Some(&12));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -5,7 +5,6 @@ use biofilm_engine::rigid::rotation_matrix;
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder::{self, Role, bond_types, types};
 use biofilm_model::config::{Config, Scheme};
-use biofilm_model::kinetics::FREE;
 use proptest::prelude::*;
 
 fn small(seed: u64) -> Config {
@@ -26,7 +25,6 @@ fn small(seed: u64) -> Config {
 /// Checks every crosslink invariant of `MODEL.md` right after an update.
 fn check_invariants(bio: &Biofilm) -> Result<(), String> {
     let sys = &bio.sim.system;
-    let partner = bio.kinetics().partners();
     let roles = bio.roles();
     let mut held = vec![0u32; sys.particles.len()];
     let (mut n_pp, mut n_pb) = (0, 0);
@@ -36,9 +34,6 @@ fn check_invariants(bio: &Biofilm) -> Result<(), String> {
         }
         held[b.a as usize] += 1;
         held[b.b as usize] += 1;
-        if partner[b.a as usize] != b.b || partner[b.b as usize] != b.a {
-            return Err(format!("bond ({}, {}) not mirrored in the partners", b.a, b.b));
-        }
         match (roles[b.a as usize], roles[b.b as usize]) {
             (Role::Polymer(c), Role::Polymer(d)) => {
                 if c == d {
@@ -68,9 +63,8 @@ fn check_invariants(bio: &Biofilm) -> Result<(), String> {
     if let Some(t) = held.iter().position(|&h| h > 1) {
         return Err(format!("linker {t} holds {} crosslinks", held[t]));
     }
-    let linked = partner.iter().filter(|&&p| p != FREE).count();
-    if linked != 2 * (n_pp + n_pb) {
-        return Err(format!("{linked} linkers marked busy for {} crosslinks", n_pp + n_pb));
+    if bio.counts() != (n_pp, n_pb) {
+        return Err(format!("the model counts {:?} crosslinks, the bonds ({n_pp}, {n_pb})", bio.counts()));
     }
     let bound = bio.config.polymers.chains * bio.config.polymers.length;
     if n_pp + n_pb > bound {
@@ -181,7 +175,7 @@ fn trajectory(threads: usize) -> Vec<u64> {
             out[6 * p.tag[i] as usize + 3 + k] = p.vel[i][k].to_bits();
         }
     }
-    out.extend(bio.kinetics().partners().iter().map(|&x| x as u64));
+    out.extend(bio.links().iter().flat_map(|l| [l.a as u64, l.b as u64]));
     out
 }
 
