@@ -20,8 +20,8 @@
 //! profile or bootstrap intervals. r* is nearly linear in the data, and its delta-method error
 //! is fine.
 
+use crate::fit_input::Point;
 use crate::font::ensure_font;
-use crate::table::Point;
 use nalgebra::{DMatrix, DVector};
 use plotters::coord::Shift;
 use plotters::prelude::*;

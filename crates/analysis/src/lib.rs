@@ -1,10 +1,13 @@
 //! Analysis of biofilm runs and sweeps: statistics of correlated time series, the two-channel
-//! fit, crosslink lifetimes, network connectivity and plots. Plain data in, plain data out: this
-//! crate reads no simulator files (the CLI does that) and knows nothing of the engine.
+//! fit and the paper's claims, crosslink lifetimes, network connectivity and plots. Plain data
+//! in, plain data out: this crate reads no simulator files (the model's `files` modules do that)
+//! and knows nothing of the engine; it reads plain CSV tables by column name ([`table`]).
 #![warn(missing_docs)]
 
+pub mod claims;
 pub mod compare;
 pub mod fit;
+pub mod fit_input;
 pub mod font;
 pub mod lifetimes;
 pub mod network;

@@ -18,12 +18,14 @@
 //! with little censoring both are close to the sample mean whatever the law, so whether the
 //! survival is exponential shows in the curve itself, or in the median against ln 2 · mean.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use thiserror::Error;
 
-/// What happened to a crosslink in one logged event.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// What happened to a crosslink in one logged event: the one event kind of the simulator (its
+/// kinetics emit it) and of this analysis. Serde spells the variants as named (`Create`,
+/// `Break`, `Forced`), as event logs have always written them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum EventKind {
     /// A crosslink formed.
     Create,
@@ -31,6 +33,17 @@ pub enum EventKind {
     Break,
     /// A crosslink broke because it was stretched too far.
     Forced,
+}
+
+impl EventKind {
+    /// The kind as event logs spell it: its serde name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::Create => "Create",
+            EventKind::Break => "Break",
+            EventKind::Forced => "Forced",
+        }
+    }
 }
 
 /// One logged creation or breakage of the crosslink between particles `a` and `b` (in either
@@ -257,6 +270,14 @@ pub fn summarize(lifetimes: &[Lifetime]) -> LifetimeSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn event_kinds_are_named_as_serde_spells_them() {
+        for k in [EventKind::Create, EventKind::Break, EventKind::Forced] {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+            assert_eq!(serde_json::from_value::<EventKind>(k.name().into()).unwrap(), k);
+        }
+    }
     use rand::{RngExt, SeedableRng};
     use rand_distr::{Distribution, Exp};
 

@@ -1,40 +1,28 @@
-//! The input table of the two-channel fit: one row per measurement of the p–p fraction x at a
-//! sticky fraction r and binding energies E_e,pp, E_e,pb (kBT), as written by `biofilm sweep`
-//! (`results.csv`, one row per point and replica) or by hand.
+//! The one table type: a CSV file with a header line, read by column name (the `csv` crate), and
+//! written back the same way.
 //!
-//! Required columns: `r`, `x`, `x_err`, `e_pp`, `e_pb`; the sweep's grid keys
-//! `bacteria.sticky_fraction`, `crosslinks.e_pp`, `crosslinks.e_pb` are accepted in place of `r`,
-//! `e_pp`, `e_pb` when those are absent. Optional: `point` (rows sharing it are replicas of one
-//! point), `y`, `y_err` (for plots; otherwise y = 1 − x). Other columns are ignored. Fields are
-//! split at commas with surrounding quotes stripped (no quoted commas); blank lines and lines
-//! starting with `#` are skipped.
+//! Fields may be quoted; fields and names are trimmed; lines starting with `#` and blank lines are
+//! skipped. Every error names the file (as given), and where it has one the line (from 1), the
+//! column (by its name in the header) and the offending text, so a bad file can be found and
+//! fixed. Rows can be read cell by cell ([`Table::number`], [`Table::value`], [`Table::named`])
+//! or as serde records whose field names are the column names ([`Table::records`]). (Inside a quoted
+//! field spanning lines, a line that is blank or starts with `#` would be taken for a comment: the
+//! simulator writes no such fields.)
 
-use crate::stats::{ErrorSource, combine_replicas};
-use serde::Serialize;
+use serde::de::{DeserializeOwned, IntoDeserializer};
 use std::path::Path;
+use std::str::FromStr;
 
-/// What went wrong reading a table; every variant names the file (`path`).
+/// What a comment or blank line is read as.
+const SKIP: &str = "#";
+
+/// What went wrong reading or checking a table; every variant names the file (`path`).
 #[derive(Debug, thiserror::Error)]
-pub enum TableError {
-    /// A column the two-channel model does not take (K_CL, scheme, τ_G, E_a) takes several values.
-    #[error(
-        "{path}: column `{column}` takes {n} values ({values}); the two-channel model has no such input, so fit one \
-         value at a time (`biofilm analyze SWEEP_DIR` fits each group of a sweep)"
-    )]
-    Mixed {
-        /// The file.
-        path: String,
-        /// The column.
-        column: String,
-        /// How many distinct values.
-        n: usize,
-        /// The values.
-        values: String,
-    },
+pub enum CsvError {
     /// The file could not be read.
     #[error("{path}: {source}")]
     Io {
-        /// The table file.
+        /// The file.
         path: String,
         /// The underlying error.
         source: std::io::Error,
@@ -42,25 +30,23 @@ pub enum TableError {
     /// The file has no header line or no data rows.
     #[error("{path}: no {what}")]
     Empty {
-        /// The table file.
+        /// The file.
         path: String,
         /// "header line" or "data rows".
         what: &'static str,
     },
-    /// A required column is absent under every accepted name.
-    #[error("{path}: missing column `{column}`{}", alias.map(|a| format!(" (or `{a}`)")).unwrap_or_default())]
+    /// A column the reader needs is not in the header.
+    #[error("{path}: missing column `{column}`")]
     MissingColumn {
-        /// The table file.
+        /// The file.
         path: String,
         /// The column's name.
-        column: &'static str,
-        /// The alias also accepted, if any.
-        alias: Option<&'static str>,
+        column: String,
     },
     /// A row has a different number of fields from the header.
     #[error("{path}, line {line}: {found} fields, the header has {expected}")]
     RowLength {
-        /// The table file.
+        /// The file.
         path: String,
         /// Line number (from 1).
         line: usize,
@@ -69,10 +55,10 @@ pub enum TableError {
         /// Fields in the row.
         found: usize,
     },
-    /// A field is not a finite number.
-    #[error("{path}, line {line}, column `{column}`: `{value}` is not a finite number")]
-    NotNumber {
-        /// The table file.
+    /// A field does not hold what its column should.
+    #[error("{path}, line {line}, column `{column}`: `{value}` is not {expected}")]
+    BadValue {
+        /// The file.
         path: String,
         /// Line number (from 1).
         line: usize,
@@ -80,402 +66,263 @@ pub enum TableError {
         column: String,
         /// The field's text.
         value: String,
+        /// What the column holds ("a number", or the reason serde gave).
+        expected: String,
     },
-    /// A fraction lies outside [0, 1].
-    #[error("{path}, line {line}, column `{column}`: {value} is outside [0, 1]")]
-    OutOfRange {
-        /// The table file.
+    /// The text is not CSV at all (e.g. not UTF-8).
+    #[error("{path}, line {line}: {message}")]
+    Syntax {
+        /// The file.
         path: String,
         /// Line number (from 1).
         line: usize,
-        /// The column as named in the header.
-        column: String,
-        /// The value.
-        value: f64,
-    },
-    /// A point that enters the fit (r > 0) has no positive error.
-    #[error("{path}, line {line}, column `{column}`: {value} ≤ 0, but the point at r = {r} needs an error")]
-    NonPositiveError {
-        /// The table file.
-        path: String,
-        /// Line number (from 1).
-        line: usize,
-        /// The column as named in the header.
-        column: String,
-        /// The value.
-        value: f64,
-        /// The row's sticky fraction.
-        r: f64,
-    },
-    /// The replicas of a point that enters the fit all have the same x.
-    #[error("{path}, point `{point}`: its {n} replicas all have x = {x}, so their scatter gives no error")]
-    ZeroScatter {
-        /// The table file.
-        path: String,
-        /// The point's id.
-        point: String,
-        /// Number of replicas.
-        n: usize,
-        /// The common value.
-        x: f64,
-    },
-    /// Replicas of one point disagree on r or an energy.
-    #[error("{path}, line {line}: point `{point}` has {column} = {value} here but {first} in its first row")]
-    InconsistentPoint {
-        /// The table file.
-        path: String,
-        /// Line number (from 1).
-        line: usize,
-        /// The point's id.
-        point: String,
-        /// The column as named in the header.
-        column: String,
-        /// This row's value.
-        value: f64,
-        /// The first row's value.
-        first: f64,
-    },
-    /// Too few distinct points with r > 0 for the fit.
-    #[error("{path}: {found} distinct points with r > 0; a fit of {params} parameters needs at least {needed}")]
-    TooFewPoints {
-        /// The table file.
-        path: String,
-        /// Points with r > 0.
-        found: usize,
-        /// Fit parameters.
-        params: usize,
-        /// params + 1 (one degree of freedom).
-        needed: usize,
+        /// What the CSV reader said.
+        message: String,
     },
 }
 
-/// One point of the fit: the replica average of x at (r, E_e,pp, E_e,pb).
-#[derive(Clone, Debug, Serialize)]
-pub struct Point {
-    /// The `point` column, or the data line number when there is none.
-    pub id: String,
-    /// Sticky fraction r.
-    pub r: f64,
-    /// E_e,pp (kBT).
-    pub e_pp: f64,
-    /// E_e,pb (kBT).
-    pub e_pb: f64,
-    /// Mean x over the replicas.
-    pub x: f64,
-    /// Standard error of `x` (replica scatter when n ≥ 2, else the row's `x_err`).
-    pub x_err: f64,
-    /// Which error `x_err` is.
-    pub error_source: ErrorSource,
-    /// Mean y (the `y` column, else 1 − x).
-    pub y: f64,
-    /// Standard error of `y` (like `x_err`, from `y`/`y_err` when present).
-    pub y_err: f64,
-    /// The replicas' x values (for the bootstrap).
-    pub replicas: Vec<f64>,
+/// One data row: its line in the file and its fields.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// Line number (from 1) where the row starts.
+    pub line: usize,
+    cells: csv::StringRecord,
 }
 
-impl Point {
-    /// A single-replica point with y = 1 − x (for tables built in code).
-    pub fn single(r: f64, e_pp: f64, e_pb: f64, x: f64, x_err: f64) -> Self {
-        Point {
-            id: format!("r={r}"),
-            r,
-            e_pp,
-            e_pb,
-            x,
-            x_err,
-            error_source: ErrorSource::WithinRun,
-            y: 1.0 - x,
-            y_err: x_err,
-            replicas: vec![x],
-        }
+impl Row {
+    /// The fields, in header order.
+    pub fn cells(&self) -> impl Iterator<Item = &str> {
+        self.cells.iter()
     }
 }
 
-/// A table read for the fit.
-#[derive(Clone, Debug, Serialize)]
+/// A CSV table: the file it came from, its header and its rows (every row as long as the header).
+#[derive(Clone, Debug)]
 pub struct Table {
-    /// The file it came from (as given).
+    /// The file it came from (as given), which names it in errors.
     pub path: String,
-    /// Its points in order of first appearance.
-    pub points: Vec<Point>,
+    /// Column names.
+    pub header: Vec<String>,
+    /// Data rows.
+    pub rows: Vec<Row>,
 }
-
-struct Row {
-    line: usize,
-    r: f64,
-    e_pp: f64,
-    e_pb: f64,
-    x: f64,
-    x_err: f64,
-    y: Option<(f64, f64)>,
-}
-
-/// Columns a sweep writes for settings the two-channel model does not take as inputs.
-const FIXED_COLUMNS: [&str; 4] = ["k_cl", "scheme", "tau_g", "e_a"];
 
 impl Table {
-    /// Reads and checks `path` (see the module documentation).
-    pub fn read(path: &Path) -> Result<Table, TableError> {
+    /// Reads `path` (see the module documentation).
+    pub fn read(path: &Path) -> Result<Table, CsvError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TableError::Io { path: name.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| CsvError::Io { path: name.clone(), source })?;
         Table::parse(&name, &text)
     }
 
-    /// Parses table `text`; `path` names it in errors.
-    pub fn parse(path: &str, text: &str) -> Result<Table, TableError> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .map(|(i, l)| (i + 1, l.trim()))
-            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-        let header: Vec<String> = match lines.next() {
-            Some((_, l)) => split(l).map(str::to_string).collect(),
-            None => return Err(TableError::Empty { path: path.into(), what: "header line" }),
-        };
-        let find = |column: &'static str, alias: Option<&'static str>| {
-            header
-                .iter()
-                .position(|h| h == column)
-                .or_else(|| alias.and_then(|a| header.iter().position(|h| h == a)))
-                .ok_or(TableError::MissingColumn { path: path.into(), column, alias })
-        };
-        let c_r = find("r", Some("bacteria.sticky_fraction"))?;
-        let c_x = find("x", None)?;
-        let c_xe = find("x_err", None)?;
-        let c_pp = find("e_pp", Some("crosslinks.e_pp"))?;
-        let c_pb = find("e_pb", Some("crosslinks.e_pb"))?;
-        let c_point = header.iter().position(|h| h == "point");
-        let c_y = match (header.iter().position(|h| h == "y"), header.iter().position(|h| h == "y_err")) {
-            (Some(a), Some(b)) => Some((a, b)),
-            _ => None,
-        };
-
-        // Columns outside the model must be constant.
-        let fixed: Vec<usize> =
-            header.iter().enumerate().filter(|(_, h)| FIXED_COLUMNS.contains(&h.as_str())).map(|(i, _)| i).collect();
-        let mut seen: Vec<Vec<String>> = vec![Vec::new(); fixed.len()];
-
-        // Rows grouped by point id, in order of first appearance.
-        let mut groups: Vec<(String, Vec<Row>)> = Vec::new();
-        for (line, l) in lines {
-            let f: Vec<&str> = split(l).collect();
-            if f.len() != header.len() {
-                return Err(TableError::RowLength { path: path.into(), line, expected: header.len(), found: f.len() });
-            }
-            for (k, &c) in fixed.iter().enumerate() {
-                if !seen[k].iter().any(|v| v == f[c]) {
-                    seen[k].push(f[c].to_string());
-                }
-            }
-            let num = |c: usize| -> Result<f64, TableError> {
-                f[c].parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| TableError::NotNumber {
-                    path: path.into(),
-                    line,
-                    column: header[c].clone(),
-                    value: f[c].into(),
-                })
-            };
-            let fraction = |c: usize| -> Result<f64, TableError> {
-                let v = num(c)?;
-                if (0.0..=1.0).contains(&v) {
-                    Ok(v)
+    /// Parses `text`; `path` names it in errors. A table with a header and no rows is valid.
+    pub fn parse(path: &str, text: &str) -> Result<Table, CsvError> {
+        // Comment and blank lines become a lone `#`, a record of its own which is skipped below:
+        // the reader would skip either itself, but then leave it out of its line numbers.
+        let marked: String = text
+            .split_inclusive('\n')
+            .map(|l| {
+                let content = l.trim_end_matches(['\r', '\n']);
+                let t = content.trim_start();
+                if t.is_empty() || t.starts_with('#') {
+                    format!("{SKIP}{}", &l[content.len()..])
                 } else {
-                    Err(TableError::OutOfRange { path: path.into(), line, column: header[c].clone(), value: v })
+                    l.to_string()
                 }
-            };
-            let row = Row {
-                line,
-                r: fraction(c_r)?,
-                x: fraction(c_x)?,
-                x_err: num(c_xe)?,
-                e_pp: num(c_pp)?,
-                e_pb: num(c_pb)?,
-                y: match c_y {
-                    Some((a, b)) => Some((fraction(a)?, num(b)?)),
-                    None => None,
-                },
-            };
-            let id = c_point.map_or_else(|| format!("line {line}"), |c| f[c].to_string());
-            match groups.iter_mut().find(|(g, _)| *g == id) {
-                Some((_, rows)) => {
-                    let first = &rows[0];
-                    for (c, value, first) in
-                        [(c_r, row.r, first.r), (c_pp, row.e_pp, first.e_pp), (c_pb, row.e_pb, first.e_pb)]
-                    {
-                        if value != first {
-                            return Err(TableError::InconsistentPoint {
-                                path: path.into(),
-                                line,
-                                point: id,
-                                column: header[c].clone(),
-                                value,
-                                first,
-                            });
-                        }
-                    }
-                    rows.push(row);
+            })
+            .collect();
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(marked.as_bytes());
+        let mut header: Option<Vec<String>> = None;
+        let mut rows = Vec::new();
+        for record in reader.records() {
+            let cells = record.map_err(|e| CsvError::Syntax {
+                path: path.into(),
+                line: e.position().map_or(0, |p| p.line() as usize),
+                message: e.to_string(),
+            })?;
+            if cells.len() == 1 && &cells[0] == SKIP {
+                continue;
+            }
+            let line = cells.position().map_or(0, |p| p.line() as usize);
+            match &header {
+                None => header = Some(cells.iter().map(String::from).collect()),
+                Some(h) if cells.len() != h.len() => {
+                    return Err(CsvError::RowLength { path: path.into(), line, expected: h.len(), found: cells.len() });
                 }
-                None => groups.push((id, vec![row])),
+                Some(_) => rows.push(Row { line, cells }),
             }
         }
-        if groups.is_empty() {
-            return Err(TableError::Empty { path: path.into(), what: "data rows" });
-        }
-
-        for (k, &c) in fixed.iter().enumerate() {
-            if seen[k].len() > 1 {
-                return Err(TableError::Mixed {
-                    path: path.into(),
-                    column: header[c].clone(),
-                    n: seen[k].len(),
-                    values: seen[k].join(", "),
-                });
-            }
-        }
-        let mut points = Vec::with_capacity(groups.len());
-        for (id, rows) in groups {
-            let first = &rows[0];
-            let xs: Vec<f64> = rows.iter().map(|r| r.x).collect();
-            if first.r > 0.0 && rows.len() == 1 && first.x_err <= 0.0 {
-                return Err(TableError::NonPositiveError {
-                    path: path.into(),
-                    line: first.line,
-                    column: header[c_xe].clone(),
-                    value: first.x_err,
-                    r: first.r,
-                });
-            }
-            let xe = combine_replicas(&xs, &rows.iter().map(|r| r.x_err).collect::<Vec<_>>());
-            if first.r > 0.0 && xe.stderr <= 0.0 {
-                return Err(TableError::ZeroScatter { path: path.into(), point: id, n: rows.len(), x: xe.mean });
-            }
-            let (y, y_err) = match first.y {
-                Some(_) => {
-                    let ys: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.y).collect();
-                    let ye = combine_replicas(
-                        &ys.iter().map(|v| v.0).collect::<Vec<_>>(),
-                        &ys.iter().map(|v| v.1).collect::<Vec<_>>(),
-                    );
-                    (ye.mean, ye.stderr)
-                }
-                None => (1.0 - xe.mean, xe.stderr),
-            };
-            points.push(Point {
-                id,
-                r: first.r,
-                e_pp: first.e_pp,
-                e_pb: first.e_pb,
-                x: xe.mean,
-                x_err: xe.stderr,
-                error_source: xe.error_source,
-                y,
-                y_err,
-                replicas: xs,
-            });
-        }
-        Ok(Table { path: path.into(), points })
+        let header = header.ok_or(CsvError::Empty { path: path.into(), what: "header line" })?;
+        Ok(Table { path: path.into(), header, rows })
     }
 
-    /// Checks that at least `params + 1` distinct points have r > 0 (r = 0 carries no
-    /// information: the model gives x = 1 there whatever the parameters).
-    pub fn require_points(&self, params: usize) -> Result<(), TableError> {
-        let found = self.points.iter().filter(|p| p.r > 0.0).count();
-        if found < params + 1 {
-            return Err(TableError::TooFewPoints { path: self.path.clone(), found, params, needed: params + 1 });
+    /// An empty table with these columns, to be filled with [`Table::push`] and written with
+    /// [`Table::to_csv`].
+    pub fn new(path: &str, header: Vec<String>) -> Table {
+        Table { path: path.into(), header, rows: Vec::new() }
+    }
+
+    /// Appends a row (its fields as text, as many as the header has).
+    pub fn push<S: AsRef<str>>(&mut self, cells: &[S]) {
+        debug_assert_eq!(cells.len(), self.header.len(), "{}: a row as long as the header", self.path);
+        let line = self.rows.last().map_or(2, |r| r.line + 1);
+        self.rows.push(Row { line, cells: cells.iter().map(AsRef::as_ref).collect() });
+    }
+
+    /// The table as CSV text: the header, then one line per row, each ending in a newline
+    /// (fields quoted only where they hold a comma, quote or line break).
+    pub fn to_csv(&self) -> String {
+        let mut w = csv::WriterBuilder::new().flexible(true).from_writer(Vec::new());
+        let write = |w: &mut csv::Writer<Vec<u8>>, cells: &mut dyn Iterator<Item = &str>| {
+            w.write_record(cells).expect("writing CSV into memory cannot fail");
+        };
+        write(&mut w, &mut self.header.iter().map(String::as_str));
+        for row in &self.rows {
+            write(&mut w, &mut row.cells());
+        }
+        String::from_utf8(w.into_inner().expect("writing CSV into memory cannot fail")).expect("UTF-8 in, UTF-8 out")
+    }
+
+    /// Errors unless the table has at least one data row.
+    pub fn require_rows(&self) -> Result<(), CsvError> {
+        if self.rows.is_empty() {
+            return Err(CsvError::Empty { path: self.path.clone(), what: "data rows" });
         }
         Ok(())
     }
+
+    /// Index of column `name`, if the header has it.
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// Index of column `name`, or an error naming the file and the column.
+    pub fn column(&self, name: &str) -> Result<usize, CsvError> {
+        self.find(name).ok_or_else(|| CsvError::MissingColumn { path: self.path.clone(), column: name.into() })
+    }
+
+    /// The text of `row` in column `c` (an index from [`Table::column`]).
+    pub fn text<'a>(&self, row: &'a Row, c: usize) -> &'a str {
+        &row.cells[c]
+    }
+
+    /// The error for the field of `row` in column `c` that is not `expected`.
+    pub fn bad_value(&self, row: &Row, c: usize, expected: impl Into<String>) -> CsvError {
+        CsvError::BadValue {
+            path: self.path.clone(),
+            line: row.line,
+            column: self.header[c].clone(),
+            value: row.cells[c].into(),
+            expected: expected.into(),
+        }
+    }
+
+    /// The field of `row` in column `c` parsed with [`FromStr`]; `what` says what it should be
+    /// in the error ("a number", "a whole number").
+    pub fn value<T: FromStr>(&self, row: &Row, c: usize, what: &str) -> Result<T, CsvError> {
+        row.cells[c].parse().map_err(|_| self.bad_value(row, c, what))
+    }
+
+    /// The field of `row` in column `name` as a number (NaN and infinities included).
+    pub fn number(&self, row: &Row, name: &str) -> Result<f64, CsvError> {
+        self.value(row, self.column(name)?, "a number")
+    }
+
+    /// The field of `row` in column `c` deserialized from its text with serde: an enum of unit
+    /// variants (spelled as its serde names), a string.
+    pub fn named<T: DeserializeOwned>(&self, row: &Row, c: usize) -> Result<T, CsvError> {
+        let text: &str = &row.cells[c];
+        T::deserialize(text.into_deserializer())
+            .map_err(|e: serde::de::value::Error| self.bad_value(row, c, format!("valid: {e}")))
+    }
+
+    /// Every row as a serde record whose fields are named by the header (extra columns are
+    /// ignored unless `T` denies unknown fields; a missing column is a missing field).
+    pub fn records<T: DeserializeOwned>(&self) -> Result<Vec<T>, CsvError> {
+        let header = csv::StringRecord::from(self.header.clone());
+        self.rows
+            .iter()
+            .map(|row| {
+                row.cells.deserialize(Some(&header)).map_err(|e| match e.kind() {
+                    csv::ErrorKind::Deserialize { err, .. } => match err.field() {
+                        Some(c) => self.bad_value(row, c as usize, deserialize_reason(err)),
+                        None => CsvError::Syntax { path: self.path.clone(), line: row.line, message: err.to_string() },
+                    },
+                    _ => CsvError::Syntax { path: self.path.clone(), line: row.line, message: e.to_string() },
+                })
+            })
+            .collect()
+    }
 }
 
-fn split(line: &str) -> impl Iterator<Item = &str> {
-    line.split(',').map(|f| f.trim().trim_matches('"'))
+/// What a field should have been, from serde's complaint ("invalid float literal" → "a number").
+fn deserialize_reason(err: &csv::DeserializeError) -> String {
+    match err.kind() {
+        csv::DeserializeErrorKind::ParseFloat(_) => "a number".into(),
+        csv::DeserializeErrorKind::ParseInt(_) => "a whole number".into(),
+        csv::DeserializeErrorKind::ParseBool(_) => "true or false".into(),
+        other => format!("valid: {other}"),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde::Deserialize;
 
-    const SWEEP: &str = "\
-point,replica,seed,bacteria.sticky_fraction,r,e_pp,e_pb,k_cl,x,x_err,y,y_err,n_pp
-0,0,1,0.0,0.0,4,4,30,1.0,0.0,0.0,0.0,10
-0,1,2,0.0,0.0,4,4,30,1.0,0.0,0.0,0.0,11
-1,0,3,0.5,0.5,4,4,30,0.6,0.02,0.4,0.02,12
-1,1,4,0.5,0.5,4,4,30,0.7,0.02,0.3,0.02,13
-2,0,5,1.0,1.0,4,4,30,0.1,0.03,0.9,0.03,14
-";
-
-    #[test]
-    fn sweep_rows_are_grouped_into_points_with_replica_errors() {
-        let t = Table::parse("sweep.csv", SWEEP).unwrap();
-        assert_eq!(t.points.len(), 3);
-        let p = &t.points[1];
-        assert_eq!((p.id.as_str(), p.r, p.replicas.len()), ("1", 0.5, 2));
-        assert!((p.x - 0.65).abs() < 1e-12);
-        // s = 0.0707, s/√2 = 0.05.
-        assert!((p.x_err - 0.05).abs() < 1e-12, "{}", p.x_err);
-        assert_eq!(p.error_source, ErrorSource::ReplicaScatter);
-        assert!((p.y - 0.35).abs() < 1e-12);
-        // One replica: its own error.
-        assert_eq!((t.points[2].x_err, t.points[2].error_source), (0.03, ErrorSource::WithinRun));
-        // r = 0 needs no error.
-        assert_eq!(t.points[0].x_err, 0.0);
-        assert!(t.require_points(1).is_ok());
-        let e = t.require_points(2).unwrap_err().to_string();
-        assert!(e.contains("sweep.csv") && e.contains("2 distinct points") && e.contains("at least 3"), "{e}");
+    #[derive(Debug, Deserialize, PartialEq)]
+    struct Rec {
+        n: u32,
+        x: f64,
+        kind: String,
     }
 
     #[test]
-    fn dotted_aliases_stand_in_and_rows_without_point_are_points() {
-        let t = Table::parse(
-            "a.csv",
-            "crosslinks.e_pp,crosslinks.e_pb,bacteria.sticky_fraction,x,x_err\n4,5,0.2,0.5,0.1\n4,5,0.2,0.6,0.1\n",
-        )
-        .unwrap();
-        assert_eq!(t.points.len(), 2);
-        assert_eq!((t.points[0].e_pp, t.points[0].e_pb, t.points[0].r), (4.0, 5.0, 0.2));
-        assert!((t.points[1].y - 0.4).abs() < 1e-12);
-    }
-
-    fn err(text: &str) -> String {
-        Table::parse("bad.csv", text).unwrap_err().to_string()
+    fn rows_are_read_by_name_with_their_lines() {
+        let text = "# a comment\nx, n ,kind,extra\n\n1.5,3,\"a,b\",z\n# another\n-2,4,c,z\n";
+        let t = Table::parse("t.csv", text).unwrap();
+        assert_eq!(t.header, ["x", "n", "kind", "extra"]);
+        assert_eq!(t.rows.iter().map(|r| r.line).collect::<Vec<_>>(), [4, 6]);
+        assert_eq!(t.number(&t.rows[1], "x").unwrap(), -2.0);
+        let recs: Vec<Rec> = t.records().unwrap();
+        assert_eq!(recs[0], Rec { n: 3, x: 1.5, kind: "a,b".into() });
+        // Written back, the quoted comma stays one field.
+        let again = Table::parse("again.csv", &t.to_csv()).unwrap();
+        assert_eq!(again.records::<Rec>().unwrap(), recs);
+        assert_eq!(t.to_csv(), "x,n,kind,extra\n1.5,3,\"a,b\",z\n-2,4,c,z\n");
     }
 
     #[test]
-    fn bad_tables_are_reported_with_file_line_column_and_value() {
-        let h = "r,x,x_err,e_pp,e_pb\n";
-        assert_eq!(err(""), "bad.csv: no header line");
-        assert_eq!(err(h), "bad.csv: no data rows");
-        assert_eq!(err("r,x,e_pp,e_pb\n0.1,0.5,4,4\n"), "bad.csv: missing column `x_err`");
-        assert_eq!(
-            err("x,x_err,e_pp,e_pb\n0.5,0.1,4,4\n"),
-            "bad.csv: missing column `r` (or `bacteria.sticky_fraction`)"
-        );
-        assert_eq!(err(&format!("{h}0.1,0.5,0.1,4\n")), "bad.csv, line 2: 4 fields, the header has 5");
-        assert_eq!(err(&format!("{h}0.1,abc,0.1,4,4\n")), "bad.csv, line 2, column `x`: `abc` is not a finite number");
-        assert_eq!(
-            err(&format!("{h}0.1,0.5,0.1,nan,4\n")),
-            "bad.csv, line 2, column `e_pp`: `nan` is not a finite number"
-        );
-        assert_eq!(err(&format!("{h}0.1,1.5,0.1,4,4\n")), "bad.csv, line 2, column `x`: 1.5 is outside [0, 1]");
-        assert_eq!(err(&format!("{h}-0.1,0.5,0.1,4,4\n")), "bad.csv, line 2, column `r`: -0.1 is outside [0, 1]");
-        assert_eq!(
-            err(&format!("{h}0.0,1,0,4,4\n# comment\n0.3,0.5,0,4,4\n")),
-            "bad.csv, line 4, column `x_err`: 0 ≤ 0, but the point at r = 0.3 needs an error"
-        );
-        assert_eq!(
-            err("point,r,x,x_err,e_pp,e_pb\na,0.3,0.5,0.1,4,4\na,0.3,0.5,0.1,4,4\n"),
-            "bad.csv, point `a`: its 2 replicas all have x = 0.5, so their scatter gives no error"
-        );
-        assert_eq!(
-            err("point,r,x,x_err,e_pp,e_pb\na,0.3,0.5,0.1,4,4\na,0.4,0.6,0.1,4,4\n"),
-            "bad.csv, line 3: point `a` has r = 0.4 here but 0.3 in its first row"
-        );
-        assert!(
-            err("r,x,x_err,e_pp,e_pb,k_cl\n0.1,0.9,0.1,4,4,3\n0.2,0.8,0.1,4,4,300\n")
-                .starts_with("bad.csv: column `k_cl` takes 2 values (3, 300)")
-        );
+    fn errors_name_file_line_column_and_value() {
+        let e = |text: &str| Table::parse("bad.csv", text).and_then(|t| t.records::<Rec>()).unwrap_err().to_string();
+        assert_eq!(e(""), "bad.csv: no header line");
+        assert_eq!(e("n,x,kind\n1,2\n"), "bad.csv, line 2: 2 fields, the header has 3");
+        assert_eq!(e("n,x,kind\n1,2,a\n1,abc,a\n"), "bad.csv, line 3, column `x`: `abc` is not a number");
+        assert_eq!(e("n,x,kind\n-1,2,a\n"), "bad.csv, line 2, column `n`: `-1` is not a whole number");
+        assert!(e("n,kind\n1,a\n").starts_with("bad.csv, line 2: missing field `x`"), "{}", e("n,kind\n1,a\n"));
+        let t = Table::parse("t.csv", "a\n1\n").unwrap();
+        assert_eq!(t.column("b").unwrap_err().to_string(), "t.csv: missing column `b`");
+        assert!(Table::parse("t.csv", "a\n").unwrap().require_rows().is_err());
         let missing = Table::read(Path::new("/nonexistent/t.csv")).unwrap_err().to_string();
         assert!(missing.starts_with("/nonexistent/t.csv: "), "{missing}");
+    }
+
+    #[test]
+    fn enums_are_read_by_their_serde_names() {
+        #[derive(Debug, Deserialize, PartialEq)]
+        #[serde(rename_all = "lowercase")]
+        enum Mode {
+            Fast,
+            Slow,
+        }
+        let t = Table::parse("m.csv", "mode\nfast\nslow\nFast\n").unwrap();
+        assert_eq!(t.named::<Mode>(&t.rows[0], 0).unwrap(), Mode::Fast);
+        assert_eq!(t.named::<Mode>(&t.rows[1], 0).unwrap(), Mode::Slow);
+        let e = t.named::<Mode>(&t.rows[2], 0).unwrap_err().to_string();
+        assert!(e.starts_with("m.csv, line 4, column `mode`: `Fast` is not "), "{e}");
     }
 }
