@@ -73,17 +73,9 @@ pub struct Link {
     pub length: f64,
 }
 
-/// What happened to a crosslink.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum EventKind {
-    /// A crosslink formed.
-    Create,
-    /// A crosslink broke by the kinetics.
-    Break,
-    /// A crosslink longer than R_max broke.
-    Forced,
-}
+/// What happened to a crosslink (`Forced`: a crosslink longer than R_max broke): the one event
+/// kind, shared with the lifetime analysis.
+pub use biofilm_analysis::lifetimes::EventKind;
 
 /// One creation or breakage, for the event log.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

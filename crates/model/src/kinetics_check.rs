@@ -4,7 +4,9 @@
 //! E_a ∈ {3, 4, 5} at τ_G = 2, equal physical time, replicas) and a χ² consistency test of the
 //! replica means along each series.
 
-use crate::sweep::Table;
+use crate::config::Scheme;
+use crate::files::scheme_name;
+use crate::files::sweep_tables::{PointMeans, quantity};
 use anyhow::{Result, bail};
 use biofilm_analysis::compare::{Consistency, Trend, consistency, trend};
 use serde::Serialize;
@@ -52,8 +54,8 @@ pub struct Convergence {
 /// Everything measured for one scheme, r and quantity.
 #[derive(Clone, Debug, Serialize)]
 pub struct Finding {
-    /// `paper` or `ssa`.
-    pub scheme: String,
+    /// The kinetics scheme.
+    pub scheme: Scheme,
     /// Sticky fraction.
     pub r: f64,
     /// Quantity (`x`, `y`, `n_pp`, `n_pb`).
@@ -70,7 +72,7 @@ pub struct Finding {
 #[derive(Clone, Debug, Serialize)]
 pub struct Verdict {
     /// Scheme.
-    pub scheme: String,
+    pub scheme: Scheme,
     /// Quantity.
     pub quantity: &'static str,
     /// `tau_g` or `e_a`.
@@ -135,20 +137,16 @@ fn series(points: &[Picked], varied: &'static str, fixed: f64, level: f64) -> Se
 /// One point: τ_G, E_a and each quantity's (mean, error).
 type Entry = (f64, f64, Vec<(f64, f64)>, (usize, usize));
 /// The points of one (scheme, r).
-type Group = ((String, f64), Vec<Entry>);
+type Group = ((Scheme, f64), Vec<Entry>);
 
-/// Analyses the `points.csv` of the check's sweep.
-pub fn analyse(points_csv: &str) -> Result<Report> {
-    let t = Table::parse(points_csv)?;
+/// Analyses the points (`points.csv`) of the check's sweep.
+pub fn analyse(points: &[PointMeans]) -> Result<Report> {
     let mut groups: Vec<Group> = Vec::new();
-    for row in &t.rows {
-        let key = (t.cell(row, "scheme")?.to_string(), t.number(row, "r")?);
-        let mut values = Vec::new();
-        for q in QUANTITIES {
-            values.push((t.number(row, q)?, t.number(row, &format!("{q}_err"))?));
-        }
-        let steady = (t.number(row, "steady_replicas")? as usize, t.number(row, "replicas")? as usize);
-        let entry = (t.number(row, "tau_g")?, t.number(row, "e_a")?, values, steady);
+    for p in points {
+        let key = (p.model.scheme, p.model.r);
+        let values = QUANTITIES.iter().map(|q| quantity(&p.means, q)).collect();
+        let steady = (p.steady_replicas, p.replicas);
+        let entry = (p.model.tau_g, p.model.e_a, values, steady);
         match groups.iter_mut().find(|g| g.0 == key) {
             Some(g) => g.1.push(entry),
             None => groups.push((key, vec![entry])),
@@ -157,7 +155,7 @@ pub fn analyse(points_csv: &str) -> Result<Report> {
     if groups.is_empty() {
         bail!("points.csv has no finished points yet");
     }
-    groups.sort_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.total_cmp(&b.0.1)));
+    groups.sort_by(|a, b| scheme_name(a.0.0).cmp(&scheme_name(b.0.0)).then(a.0.1.total_cmp(&b.0.1)));
     let mut findings = Vec::new();
     for ((scheme, r), entries) in &groups {
         let level = ALPHA / groups.iter().filter(|g| &g.0.0 == scheme).count() as f64;
@@ -171,19 +169,12 @@ pub fn analyse(points_csv: &str) -> Result<Report> {
                 .zip(tau_g.values.windows(2))
                 .map(|(s, v)| (s[0], s[1], v[1].0 - v[0].0, v[0].1.hypot(v[1].1)))
                 .collect();
-            findings.push(Finding {
-                scheme: scheme.clone(),
-                r: *r,
-                quantity,
-                tau_g,
-                e_a,
-                convergence: Convergence { steps },
-            });
+            findings.push(Finding { scheme: *scheme, r: *r, quantity, tau_g, e_a, convergence: Convergence { steps } });
         }
     }
     let mut verdicts = Vec::new();
-    let schemes: Vec<String> = {
-        let mut s: Vec<String> = findings.iter().map(|f| f.scheme.clone()).collect();
+    let schemes: Vec<Scheme> = {
+        let mut s: Vec<Scheme> = findings.iter().map(|f| f.scheme).collect();
         s.dedup();
         s
     };
@@ -192,7 +183,7 @@ pub fn analyse(points_csv: &str) -> Result<Report> {
             for varied in ["tau_g", "e_a"] {
                 let series: Vec<&Series> = findings
                     .iter()
-                    .filter(|f| &f.scheme == scheme && f.quantity == quantity)
+                    .filter(|f| f.scheme == *scheme && f.quantity == quantity)
                     .map(|f| if varied == "tau_g" { &f.tau_g } else { &f.e_a })
                     .collect();
                 let tests: Vec<&Consistency> = series.iter().filter_map(|s| s.consistency.as_ref()).collect();
@@ -202,7 +193,7 @@ pub fn analyse(points_csv: &str) -> Result<Report> {
                 }
                 let level = ALPHA / tests.len() as f64;
                 verdicts.push(Verdict {
-                    scheme: scheme.clone(),
+                    scheme: *scheme,
                     quantity,
                     varied,
                     independent: tests.iter().all(|c| c.agrees(level)),
@@ -242,7 +233,7 @@ pub fn markdown(report: &Report) -> String {
     for v in &report.verdicts {
         s += &format!(
             "| {} | {} | {} | {} | {:.3} | {:.1} | {:.3} | {} | {} |\n",
-            v.scheme,
+            scheme_name(v.scheme),
             v.quantity,
             v.varied,
             v.independent,
@@ -256,7 +247,9 @@ pub fn markdown(report: &Report) -> String {
     for f in &report.findings {
         s += &format!(
             "\n### {} — {} at r = {}\n\n| setting | value | steady replicas |\n|---|---|---|\n",
-            f.scheme, f.quantity, f.r
+            scheme_name(f.scheme),
+            f.quantity,
+            f.r
         );
         for (series, unit) in [(&f.tau_g, "τ_G"), (&f.e_a, "E_a")] {
             for ((k, v), st) in series.settings.iter().zip(&series.values).zip(&series.steady) {
@@ -277,14 +270,29 @@ pub fn markdown(report: &Report) -> String {
 mod tests {
     use super::*;
 
-    fn table(rows: &[(&str, f64, f64, f64, [f64; 4])]) -> String {
-        let mut s = String::from(
-            "point,scheme,r,tau_g,e_a,replicas,steady_replicas,x,x_err,y,y_err,n_pp,n_pp_err,n_pb,n_pb_err\n",
-        );
-        for (i, (scheme, r, tau, ea, v)) in rows.iter().enumerate() {
-            s += &format!("{i},{scheme},{r},{tau},{ea},2,2,{},0.01,{},0.01,{},2,{},2\n", v[0], 1.0 - v[0], v[2], v[3]);
-        }
-        s
+    use crate::files::sweep_tables::{Model, Points};
+
+    /// The points of `rows` (scheme, r, τ_G, E_a, [x, _, N_pp, N_pb]) as `points.csv` holds
+    /// them, written and read back.
+    fn table(rows: &[(Scheme, f64, f64, f64, [f64; 4])]) -> Vec<PointMeans> {
+        let rows = rows
+            .iter()
+            .enumerate()
+            .map(|(i, &(scheme, r, tau_g, e_a, v))| {
+                let mut means = [(0.0, 0.0); crate::sweep::QUANTITIES.len()];
+                means[..4].copy_from_slice(&[(v[2], 2.0), (v[3], 2.0), (v[0], 0.01), (1.0 - v[0], 0.01)]);
+                PointMeans {
+                    point: i,
+                    axes: Vec::new(),
+                    model: Model { r, e_pp: 4.0, e_pb: 4.0, k_cl: 30.0, tau_g, e_a, scheme },
+                    replicas: 2,
+                    steady_replicas: 2,
+                    means,
+                }
+            })
+            .collect();
+        let text = Points { axes: Vec::new(), rows }.to_csv();
+        Points::parse("points.csv", &text).unwrap().rows
     }
 
     #[test]
@@ -292,33 +300,37 @@ mod tests {
         let mut rows = Vec::new();
         for (tau, ea) in [(0.5, 4.0), (2.0, 4.0), (5.0, 4.0), (2.0, 3.0), (2.0, 5.0)] {
             // ssa: the same within errors; paper: x grows with τ_G by 10 σ per step.
-            rows.push(("ssa", 0.2, tau, ea, [0.8 + 0.005 * (ea - 4.0), 0.0, 100.0, 20.0]));
-            rows.push(("paper", 0.2, tau, ea, [0.6 + 0.1 * tau, 0.0, 100.0 + 30.0 * tau, 20.0]));
+            rows.push((Scheme::Ssa, 0.2, tau, ea, [0.8 + 0.005 * (ea - 4.0), 0.0, 100.0, 20.0]));
+            rows.push((Scheme::Paper, 0.2, tau, ea, [0.6 + 0.1 * tau, 0.0, 100.0 + 30.0 * tau, 20.0]));
         }
         let r = analyse(&table(&rows)).unwrap();
-        let agree = |scheme: &str, q: &str| {
+        let agree = |scheme: Scheme, q: &str| {
             r.verdicts
                 .iter()
                 .find(|v| v.scheme == scheme && v.quantity == q && v.varied == "tau_g")
                 .unwrap()
                 .agree_up_to
         };
-        assert_eq!(agree("ssa", "x"), Some(5.0), "ssa agrees everywhere");
-        assert_eq!(agree("paper", "x"), None, "paper: x moves by 0.15 = 10σ between τ_G = 0.5 and 2");
-        let verdict = |scheme: &str, q: &str, varied: &str| {
+        assert_eq!(agree(Scheme::Ssa, "x"), Some(5.0), "ssa agrees everywhere");
+        assert_eq!(agree(Scheme::Paper, "x"), None, "paper: x moves by 0.15 = 10σ between τ_G = 0.5 and 2");
+        let verdict = |scheme: Scheme, q: &str, varied: &str| {
             r.verdicts.iter().find(|v| v.scheme == scheme && v.quantity == q && v.varied == varied).unwrap().independent
         };
-        assert!(verdict("ssa", "x", "tau_g") && verdict("ssa", "x", "e_a") && verdict("ssa", "n_pp", "tau_g"));
-        assert!(!verdict("paper", "x", "tau_g") && !verdict("paper", "n_pp", "tau_g"));
-        assert!(verdict("paper", "x", "e_a"), "E_a is not varied in the paper rows' values");
-        let f = r.findings.iter().find(|f| f.scheme == "paper" && f.quantity == "x").unwrap();
+        assert!(
+            verdict(Scheme::Ssa, "x", "tau_g")
+                && verdict(Scheme::Ssa, "x", "e_a")
+                && verdict(Scheme::Ssa, "n_pp", "tau_g")
+        );
+        assert!(!verdict(Scheme::Paper, "x", "tau_g") && !verdict(Scheme::Paper, "n_pp", "tau_g"));
+        assert!(verdict(Scheme::Paper, "x", "e_a"), "E_a is not varied in the paper rows' values");
+        let f = r.findings.iter().find(|f| f.scheme == Scheme::Paper && f.quantity == "x").unwrap();
         assert_eq!(f.tau_g.settings, [0.5, 2.0, 5.0]);
         assert_eq!(f.e_a.settings, [3.0, 4.0, 5.0]);
         assert!((f.convergence.steps[0].2 - 0.15).abs() < 1e-9);
         assert!(markdown(&r).contains("| paper | x | tau_g | false |"));
         // x = 0.6 + 0.1 τ_G exactly: the trend finds the slope; ssa's x is flat along τ_G.
         assert!((f.tau_g.trend.as_ref().unwrap().slope - 0.1).abs() < 1e-9);
-        let ssa = r.findings.iter().find(|f| f.scheme == "ssa" && f.quantity == "x").unwrap();
+        let ssa = r.findings.iter().find(|f| f.scheme == Scheme::Ssa && f.quantity == "x").unwrap();
         assert!(ssa.tau_g.trend.as_ref().unwrap().slope.abs() < 1e-9);
         assert!(r.verdicts.iter().all(|v| v.all_steady));
     }
@@ -331,6 +343,6 @@ mod tests {
         assert_eq!((c.crosslinks.e_a, c.crosslinks.tau_g, c.bacteria.sticky_fraction), (5.0, 2.0, 0.7));
         let c = s.point_config(41).unwrap();
         assert_eq!((c.crosslinks.e_a, c.crosslinks.tau_g, c.bacteria.sticky_fraction), (4.0, 0.25, 0.7));
-        assert!(analyse("point,scheme\n").unwrap_err().to_string().contains("no finished points"));
+        assert!(analyse(&table(&[])).unwrap_err().to_string().contains("no finished points"));
     }
 }

@@ -19,6 +19,7 @@
 use crate::biofilm::Biofilm;
 use crate::builder::{self, bond_types};
 use crate::config::Config;
+use crate::files::rheology;
 use crate::runner::{write_atomic, write_version};
 use crate::snapshot::Snapshot;
 use anyhow::{Context, Result, bail};
@@ -27,7 +28,6 @@ use biofilm_analysis::stats::block_mean_err;
 use biofilm_engine::simulation::Shear;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// What `biofilm rheo` measures.
@@ -186,40 +186,16 @@ impl Series {
         (0..self.time.len()).map(|k| self.parts.iter().map(|p| p[k]).sum()).collect()
     }
 
-    /// The series as CSV (time, strain, total, each part, N_pp, N_pb).
+    /// The series as CSV (time, strain, total, each part, N_pp, N_pb): see
+    /// [`crate::files::rheology::series_csv`].
     pub fn to_csv(&self) -> String {
-        let mut out = format!("time,strain,sigma_xz,{},n_pp,n_pb\n", part_names().join(","));
-        let total = self.total();
-        for k in 0..self.time.len() {
-            let _ = write!(out, "{},{},{}", self.time[k], self.strain[k], total[k]);
-            for p in &self.parts {
-                let _ = write!(out, ",{}", p[k]);
-            }
-            let _ = writeln!(out, ",{},{}", self.crosslinks[k].0, self.crosslinks[k].1);
-        }
-        out
+        rheology::series_csv(self)
     }
 
-    /// Reads back what [`Series::to_csv`] wrote (every f64 round-trips).
+    /// Reads back what [`Series::to_csv`] wrote (every f64 round-trips): see
+    /// [`crate::files::rheology::parse_series`].
     pub fn from_csv(text: &str) -> Result<Self> {
-        let n_parts = part_names().len();
-        let mut s = Series { parts: vec![Vec::new(); n_parts], ..Series::default() };
-        for (line, row) in text.lines().enumerate().skip(1) {
-            let cells: Vec<&str> = row.split(',').collect();
-            if cells.len() != n_parts + 5 {
-                bail!("line {}: {} columns, expected {}", line + 1, cells.len(), n_parts + 5);
-            }
-            let num = |c: usize| -> Result<f64> {
-                cells[c].parse().with_context(|| format!("line {}: {:?} is not a number", line + 1, cells[c]))
-            };
-            s.time.push(num(0)?);
-            s.strain.push(num(1)?);
-            for (k, part) in s.parts.iter_mut().enumerate() {
-                part.push(num(3 + k)?);
-            }
-            s.crosslinks.push((num(n_parts + 3)? as usize, num(n_parts + 4)? as usize));
-        }
-        Ok(s)
+        Ok(rheology::parse_series("stress series", text)?)
     }
 }
 
@@ -588,12 +564,6 @@ fn green_kubo(
     Ok(Some((g_mean, etas)))
 }
 
-fn fmt_estimates(row: &mut String, e: &[Estimate]) {
-    for x in e {
-        let _ = write!(row, ",{},{}", x.value, x.err);
-    }
-}
-
 /// Writes `out`'s `config.toml`, `protocol.toml` and `version.json`, or checks that `out`
 /// already holds this same measurement (whose finished replicas and checkpoints are then used;
 /// true) and refuses a different one.
@@ -633,7 +603,6 @@ pub fn run(config: &Config, protocol: &Protocol, out: &Path, stop_after: Option<
     prepare(config, protocol, out)?;
     let mut budget = StepBudget(stop_after);
     let clock = std::time::Instant::now();
-    let names = part_names();
     let mut summary = Summary {
         protocol: protocol.clone(),
         oscillatory: Vec::new(),
@@ -649,59 +618,31 @@ pub fn run(config: &Config, protocol: &Protocol, out: &Path, stop_after: Option<
             } else {
                 protocol.omegas.iter().map(|&w| (w, protocol.amplitude)).collect()
             };
-            let mut csv = String::from("omega,gamma0,g_storage,g_storage_err,g_loss,g_loss_err");
-            for n in &names {
-                let _ = write!(csv, ",g_storage_{n},g_storage_{n}_err,g_loss_{n},g_loss_{n}_err");
-            }
-            csv.push_str(",n_pp,n_pb\n");
             for (k, &(omega, amplitude)) in points.iter().enumerate() {
                 let label = format!("p{k}");
                 let Some(p) = oscillatory_point(config, protocol, (omega, amplitude), out, &label, &mut budget)? else {
                     return Ok(None);
                 };
-                let _ = write!(csv, "{omega},{amplitude}");
-                fmt_estimates(&mut csv, &[p.storage, p.loss]);
-                for (_, s, l) in &p.parts {
-                    fmt_estimates(&mut csv, &[*s, *l]);
-                }
-                let _ = writeln!(csv, ",{},{}", p.crosslinks.0, p.crosslinks.1);
                 summary.oscillatory.push(p);
-                write_atomic(&out.join("moduli.csv"), &csv)?;
+                write_atomic(&out.join("moduli.csv"), &rheology::moduli_csv(&summary.oscillatory))?;
             }
         }
         Mode::Steady => {
-            let mut csv = String::from("rate,viscosity,viscosity_err");
-            for n in &names {
-                let _ = write!(csv, ",viscosity_{n},viscosity_{n}_err");
-            }
-            csv.push('\n');
             for &rate in &protocol.rates {
                 let Some(p) = steady_point(config, protocol, rate, out, &mut budget)? else { return Ok(None) };
-                let _ = write!(csv, "{rate}");
-                fmt_estimates(&mut csv, &[p.viscosity]);
-                for (_, e) in &p.parts {
-                    fmt_estimates(&mut csv, &[*e]);
-                }
-                csv.push('\n');
                 summary.steady.push(p);
-                write_atomic(&out.join("viscosity.csv"), &csv)?;
+                write_atomic(&out.join("viscosity.csv"), &rheology::viscosity_csv(&summary.steady))?;
             }
         }
         Mode::GreenKubo => {
             let Some((g, etas)) = green_kubo(config, protocol, out, &mut budget)? else { return Ok(None) };
-            let mut csv = String::from("time,g\n");
-            for (t, v) in &g {
-                let _ = writeln!(csv, "{t},{v}");
-            }
-            write_atomic(&out.join("relaxation.csv"), &csv)?;
+            write_atomic(&out.join("relaxation.csv"), &rheology::relaxation_csv(&g))?;
             summary.green_kubo_viscosity = Some(pooled(&etas));
-            let mut csv = String::from("omega,g_storage,g_loss\n");
             for &w in &protocol.omegas {
                 let (gs, gl) = moduli_from_relaxation(&g, w, protocol.gk_t_max);
-                let _ = writeln!(csv, "{w},{gs},{gl}");
                 summary.green_kubo_moduli.push((w, gs, gl));
             }
-            write_atomic(&out.join("gk_moduli.csv"), &csv)?;
+            write_atomic(&out.join("gk_moduli.csv"), &rheology::gk_moduli_csv(&summary.green_kubo_moduli))?;
         }
     }
     summary.wall_s = clock.elapsed().as_secs_f64();

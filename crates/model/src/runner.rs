@@ -12,6 +12,8 @@
 use crate::biofilm::{Biofilm, Observables};
 use crate::builder::{self, BuildReport, bond_types};
 use crate::config::Config;
+use crate::files::{events, timeseries};
+use crate::kinetics::EventKind;
 use crate::snapshot::Snapshot;
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::stats::{EQUILIBRATION_CANDIDATES, Estimate, detect_equilibration, estimate_from, mean_stderr};
@@ -110,18 +112,15 @@ pub const MIN_WINDOW_FRACTION: f64 = 0.25;
 /// [`MIN_EFFECTIVE_SAMPLES`] effective samples in it, the means of its two halves agree within
 /// three combined standard errors, and it covers at least [`MIN_WINDOW_FRACTION`] of production.
 pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
-    let path = out.join("timeseries.csv");
-    let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let rows: Vec<Vec<f64>> =
-        text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
-    let production: Vec<&Vec<f64>> = rows.iter().filter(|r| r[1] > equilibration + 1e-9).collect();
+    let rows = timeseries::read(&out.join("timeseries.csv"))?;
+    let production: Vec<&timeseries::Row> = rows.iter().filter(|r| r.time > equilibration + 1e-9).collect();
     if production.len() < 20 {
         bail!("only {} production samples: lengthen run.production or shorten run.thermo_every", production.len());
     }
-    let column = |c: usize| production.iter().map(|r| r[c]).collect::<Vec<f64>>();
-    let (pp, pb) = (column(7), column(8));
+    let column = |c: fn(&timeseries::Row) -> f64| production.iter().map(|r| c(r)).collect::<Vec<f64>>();
+    let (pp, pb) = (column(|r| r.n_pp as f64), column(|r| r.n_pb as f64));
     let t0 = [&pp, &pb].map(|v| detect_equilibration(v, EQUILIBRATION_CANDIDATES).t0).into_iter().max().unwrap();
-    let plateau = |c: usize| Plateau::from(estimate_from(&column(c), t0));
+    let plateau = |v: &[f64]| Plateau::from(estimate_from(v, t0));
     let halves = |v: &[f64]| {
         let w = &v[t0..];
         let (a, b) = w.split_at(w.len() / 2);
@@ -129,15 +128,15 @@ pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
         ((ma - mb).abs() <= 3.0 * ea.hypot(eb), format!("{ma:.2} ± {ea:.2} vs {mb:.2} ± {eb:.2}"))
     };
     let ((pp_ok, pp_text), (pb_ok, pb_text)) = (halves(&pp), halves(&pb));
-    let (n_pp, n_pb) = (plateau(7), plateau(8));
+    let (n_pp, n_pb) = (plateau(&pp), plateau(&pb));
     let enough = n_pp.n_eff >= MIN_EFFECTIVE_SAMPLES && n_pb.n_eff >= MIN_EFFECTIVE_SAMPLES;
     let long = (production.len() - t0) as f64 >= MIN_WINDOW_FRACTION * production.len() as f64;
     let reached = pp_ok && pb_ok && enough && long;
     Ok(SteadyState {
-        from_time: production[t0][1],
+        from_time: production[t0].time,
         window: format!(
             "t ≥ {:.1} τ0: {} of {} production samples, start detected on N_pp and N_pb",
-            production[t0][1],
+            production[t0].time,
             production.len() - t0,
             production.len()
         ),
@@ -154,11 +153,11 @@ pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
         ),
         n_pp,
         n_pb,
-        x: plateau(9),
-        y: plateau(10),
-        rg: plateau(11),
-        anchored_bacteria: plateau(12),
-        temperature: plateau(2),
+        x: plateau(&column(|r| r.x)),
+        y: plateau(&column(|r| r.y)),
+        rg: plateau(&column(|r| r.rg)),
+        anchored_bacteria: plateau(&column(|r| r.anchored_bacteria as f64)),
+        temperature: plateau(&column(|r| r.temperature)),
     })
 }
 
@@ -187,27 +186,11 @@ pub struct Summary {
     pub events_forced: usize,
 }
 
-/// Columns of `timeseries.csv`.
-pub const CSV_HEADER: &str =
-    "step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,anchored_bacteria";
+/// Columns of `timeseries.csv` (see [`crate::files::timeseries`]).
+pub const CSV_HEADER: &str = timeseries::HEADER;
 
 fn csv_row(o: &Observables) -> String {
-    format!(
-        "{},{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{:.6},{:.6},{:.6},{}",
-        o.step,
-        o.time,
-        o.temperature,
-        o.pressure,
-        o.e_pair,
-        o.e_backbone,
-        o.e_crosslink,
-        o.n_pp,
-        o.n_pb,
-        o.x,
-        o.y,
-        o.rg,
-        o.anchored_bacteria
-    )
+    timeseries::line(&o.into())
 }
 
 fn open_truncated(path: &Path, len: u64) -> Result<File> {
@@ -288,16 +271,7 @@ pub fn run(
             let events = bio.update_crosslinks();
             kinetics_wall += clock.elapsed().as_secs_f64();
             for e in events {
-                writeln!(
-                    events_log,
-                    "{:.4},{:?},{},{},{},{:.4}",
-                    t0 + e.offset,
-                    e.kind,
-                    e.channel.name(),
-                    e.a,
-                    e.b,
-                    e.length
-                )?;
+                events::write_event(&mut events_log, t0, &e)?;
             }
         }
         if k % frame_every == 0 {
@@ -348,8 +322,8 @@ fn summarise(
     kinetics_wall: f64,
 ) -> Result<Summary> {
     let steady = steady_state(out, config.run.equilibration)?;
-    let events = fs::read_to_string(out.join("events.csv"))?;
-    let count = |kind: &str| events.lines().filter(|l| l.split(',').nth(1) == Some(kind)).count();
+    let events = events::read(&out.join("events.csv"))?;
+    let count = |kind: EventKind| events.iter().filter(|e| e.kind == kind).count();
     Ok(Summary {
         version: env!("CARGO_PKG_VERSION"),
         atom_steps_per_s: build.n_beads as f64 * steps as f64 / wall,
@@ -358,9 +332,9 @@ fn summarise(
         wall_s: wall,
         kinetics_fraction_of_wall: kinetics_wall / wall,
         steady,
-        events_created: count("Create"),
-        events_broken: count("Break"),
-        events_forced: count("Forced"),
+        events_created: count(EventKind::Create),
+        events_broken: count(EventKind::Break),
+        events_forced: count(EventKind::Forced),
     })
 }
 
@@ -368,13 +342,14 @@ fn summarise(
 mod tests {
     use super::*;
 
-    /// Writes a time series whose N_pp and N_pb follow `f(k)` (plus ±1 alternating noise).
+    /// Writes a time series whose N_pp and N_pb follow `f(k)` rounded down (plus ±1 alternating
+    /// noise).
     fn series(name: &str, f: impl Fn(usize) -> f64) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("biofilm-steady-{name}-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
         let mut text = format!("{CSV_HEADER}\n");
         for k in 0..400 {
-            let v = f(k) + if k % 2 == 0 { 1.0 } else { -1.0 };
+            let v = f(k).floor() + if k % 2 == 0 { 1.0 } else { -1.0 };
             text += &format!("{k},{},1.0,5.0,0,0,0,{v},{v},0.5,0.5,2.0,1\n", k as f64 + 1.0);
         }
         fs::write(dir.join("timeseries.csv"), text).unwrap();
@@ -388,7 +363,7 @@ mod tests {
         assert!(s.reached, "{}", s.test);
         assert!((s.n_pp.mean - 50.0).abs() < 0.1 && s.from_time < 20.0, "{} from {}", s.n_pp.mean, s.from_time);
         // A ramp that levels off in the last 10 % of production.
-        let late = series("late", |k| if k < 360 { k as f64 / 4.0 } else { 90.0 });
+        let late = series("late", |k| if k < 360 { 10.0 + k as f64 / 4.0 } else { 100.0 });
         let s = steady_state(&late, 0.0).unwrap();
         assert!(!s.reached && s.from_time > 300.0, "{} from {}", s.test, s.from_time);
         for d in [flat, late] {

@@ -28,12 +28,14 @@
 //! are deterministic, a killed and rerun sweep ends with the same results as an unbroken one.
 
 use crate::config::Config;
+use crate::files::rheology;
+use crate::files::sweep_tables::{Model, PointMeans, Points, Results, RunResult};
 use crate::rheo::Protocol;
 use crate::runner::{self, Report, write_atomic};
 use anyhow::{Context, Result, anyhow, bail};
 use biofilm_analysis::stats::combine_replicas;
+use biofilm_analysis::table::Table;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -500,19 +502,6 @@ fn run_job(
 /// The plateau quantities that go into the tables, each with its error.
 pub const QUANTITIES: [&str; 7] = ["n_pp", "n_pb", "x", "y", "rg", "anchored_bacteria", "temperature"];
 
-/// Columns of `results.csv` after the point's axis keys.
-fn result_header(sweep: &Sweep) -> String {
-    let mut h = vec!["point".to_string(), "replica".into(), "seed".into()];
-    h.extend(axis_header(sweep));
-    h.extend(["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme", "steady_state", "t_steady"].map(String::from));
-    for q in QUANTITIES {
-        h.push(q.into());
-        h.push(format!("{q}_err"));
-    }
-    h.extend(["events_created", "events_broken", "events_forced", "wall_s"].map(String::from));
-    h.join(",")
-}
-
 /// The columns that name a point: `case` (with cases), then the grid keys.
 fn axis_header(sweep: &Sweep) -> Vec<String> {
     let case = (!sweep.cases.is_empty()).then(|| "case".to_string());
@@ -531,44 +520,23 @@ fn value_text(v: &toml::Value) -> String {
     }
 }
 
-fn model_columns(c: &Config) -> Vec<String> {
-    let x = &c.crosslinks;
-    let scheme = toml::Value::try_from(x.scheme).map(|v| value_text(&v)).unwrap_or_default();
-    [c.bacteria.sticky_fraction, x.e_pp, x.e_pb, x.k, x.tau_g, x.e_a]
-        .iter()
-        .map(|v| v.to_string())
-        .chain([scheme])
-        .collect()
-}
-
 /// Rewrites `results.csv` (one row per finished run) and `points.csv` (per point: the mean over
-/// its finished replicas with the error of [`replica_mean`]). The plateau values are recomputed
-/// from each run's time series by [`runner::steady_state`], so every run of a sweep is judged by
-/// the same estimator. Returns the number of finished runs.
+/// its finished replicas with the error of [`replica_mean`]); see [`crate::files::sweep_tables`].
+/// The plateau values are recomputed from each run's time series by [`runner::steady_state`], so
+/// every run of a sweep is judged by the same estimator. Returns the number of finished runs.
 pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
     if sweep.rheo.is_some() {
         return collect_rheo(sweep, out);
     }
-    let mut rows = vec![result_header(sweep)];
-    let mut points = vec![{
-        let mut h = vec!["point".to_string()];
-        h.extend(axis_header(sweep));
-        h.extend(
-            ["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme", "replicas", "steady_replicas"].map(String::from),
-        );
-        for q in QUANTITIES {
-            h.push(q.into());
-            h.push(format!("{q}_err"));
-        }
-        h.join(",")
-    }];
+    let mut results = Results { axes: axis_header(sweep), rows: Vec::new() };
+    let mut points = Points { axes: axis_header(sweep), rows: Vec::new() };
     let mut finished = 0;
     for point in 0..sweep.n_points() {
         let jobs = sweep.jobs(out, Some(point))?;
         let mut values: Vec<Vec<(f64, f64)>> = vec![Vec::new(); QUANTITIES.len()];
         let mut steady = 0;
-        let axis_cols = axis_columns(sweep, point);
-        let model_cols = model_columns(&jobs[0].config);
+        let axes = axis_columns(sweep, point);
+        let model = Model::of(&jobs[0].config);
         for job in &jobs {
             let path = job.dir.join("summary.json");
             let Ok(text) = fs::read_to_string(&path) else { continue };
@@ -577,112 +545,138 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
             finished += 1;
             let st = runner::steady_state(&job.dir, job.config.run.equilibration)?;
             steady += usize::from(st.reached);
-            let mut row = vec![job.point.to_string(), job.replica.to_string(), job.seed.to_string()];
-            row.extend(axis_cols.iter().cloned());
-            row.extend(model_cols.iter().cloned());
-            row.push(st.reached.to_string());
-            row.push(st.from_time.to_string());
-            let plateaus = [&st.n_pp, &st.n_pb, &st.x, &st.y, &st.rg, &st.anchored_bacteria, &st.temperature];
-            for (k, p) in plateaus.into_iter().enumerate() {
-                values[k].push((p.mean, p.stderr));
-                row.push(p.mean.to_string());
-                row.push(p.stderr.to_string());
+            let plateaus = [&st.n_pp, &st.n_pb, &st.x, &st.y, &st.rg, &st.anchored_bacteria, &st.temperature]
+                .map(|p| (p.mean, p.stderr));
+            for (k, p) in plateaus.iter().enumerate() {
+                values[k].push(*p);
             }
-            for key in ["events_created", "events_broken", "events_forced"] {
-                row.push(s[key].as_u64().unwrap_or(0).to_string());
-            }
-            row.push(format!("{:.3}", s["wall_s"].as_f64().unwrap_or(f64::NAN)));
-            rows.push(row.join(","));
+            let count = |key: &str| s[key].as_u64().unwrap_or(0);
+            results.rows.push(RunResult {
+                point: job.point,
+                replica: job.replica,
+                seed: job.seed,
+                axes: axes.clone(),
+                model,
+                steady_state: st.reached,
+                t_steady: st.from_time,
+                plateaus,
+                events_created: count("events_created"),
+                events_broken: count("events_broken"),
+                events_forced: count("events_forced"),
+                wall_s: s["wall_s"].as_f64().unwrap_or(f64::NAN),
+            });
         }
         if values[0].is_empty() {
             continue;
         }
-        let mut row = vec![point.to_string()];
-        row.extend(axis_cols);
-        row.extend(model_cols);
-        row.push(values[0].len().to_string());
-        row.push(steady.to_string());
-        for v in &values {
-            let (m, e) = replica_mean(v);
-            row.push(m.to_string());
-            row.push(e.to_string());
+        let mut means = [(0.0, 0.0); QUANTITIES.len()];
+        for (m, v) in means.iter_mut().zip(&values) {
+            *m = replica_mean(v);
         }
-        points.push(row.join(","));
+        points.rows.push(PointMeans { point, axes, model, replicas: values[0].len(), steady_replicas: steady, means });
     }
-    write_atomic(&out.join("results.csv"), &(rows.join("\n") + "\n"))?;
-    write_atomic(&out.join("points.csv"), &(points.join("\n") + "\n"))?;
+    write_atomic(&out.join("results.csv"), &results.to_csv())?;
+    write_atomic(&out.join("points.csv"), &points.to_csv())?;
     Ok(finished)
 }
 
+/// One finished run's rheology table: its seed, its replica, the table.
+type RunTable = (u64, usize, Table);
+
 /// The tables of a rheology sweep: `results.csv` has one row per run and measured point (ω, γ0
-/// or γ̇) with the run's table (`moduli.csv`, `viscosity.csv` or `gk_moduli.csv`) after the point's
-/// columns; `points.csv` averages the replicas row by row (a column `q` with a `q_err` partner
-/// gets the error of [`replica_mean`], others their mean). Returns the number of finished runs.
+/// or γ̇) with the run's table (one of [`rheology::TABLES`]) after the point's columns;
+/// `points.csv` averages the replicas row by row (a column `q` with a `q_err` partner gets the
+/// error of [`replica_mean`], others their mean). Returns the number of finished runs.
 fn collect_rheo(sweep: &Sweep, out: &Path) -> Result<usize> {
-    let mut header: Option<String> = None;
-    let mut rows = Vec::new();
-    let mut points = Vec::new();
+    let lead_header: Vec<String> = axis_header(sweep).into_iter().chain(Model::COLUMNS.map(String::from)).collect();
+    // The runs' tables, by point; every run's has the columns of the first.
+    let mut header: Option<Vec<String>> = None;
+    let mut by_point: Vec<(usize, Vec<String>, Vec<RunTable>)> = Vec::new();
     let mut finished = 0;
     for point in 0..sweep.n_points() {
         let jobs = sweep.jobs(out, Some(point))?;
-        let lead: Vec<String> = axis_columns(sweep, point).into_iter().chain(model_columns(&jobs[0].config)).collect();
-        let mut tables: Vec<Vec<Vec<f64>>> = Vec::new();
+        let lead: Vec<String> =
+            axis_columns(sweep, point).into_iter().chain(Model::of(&jobs[0].config).cells()).collect();
+        let mut tables = Vec::new();
         for job in jobs.iter().filter(|j| j.dir.join("summary.json").exists()) {
-            let table = ["moduli.csv", "viscosity.csv", "gk_moduli.csv"]
+            let path = rheology::TABLES
                 .iter()
                 .map(|f| job.dir.join(f))
                 .find(|p| p.exists())
                 .ok_or_else(|| anyhow!("{} has no rheology table", job.dir.display()))?;
-            let text = fs::read_to_string(&table)?;
-            let mut lines = text.lines();
-            let h = lines.next().unwrap_or_default().to_string();
-            header.get_or_insert(h);
-            finished += 1;
-            let mut values = Vec::new();
-            for line in lines.filter(|l| !l.is_empty()) {
-                rows.push(format!("{},{},{},{},{line}", job.point, job.replica, job.seed, lead.join(",")));
-                values.push(line.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect());
-            }
-            tables.push(values);
-        }
-        let Some(first) = tables.first() else { continue };
-        let names: Vec<&str> = header.as_deref().unwrap_or_default().split(',').collect();
-        for r in 0..first.len() {
-            let mut cells = Vec::new();
-            for (c, name) in names.iter().enumerate() {
-                if name.ends_with("_err") {
-                    continue;
+            let table = Table::read(&path)?;
+            match &header {
+                None => header = Some(table.header.clone()),
+                Some(h) if *h != table.header => {
+                    bail!("{}: columns differ from the sweep's other rheology tables", path.display())
                 }
-                let vals: Vec<f64> = tables.iter().filter_map(|t| t.get(r).map(|row| row[c])).collect();
-                match names.iter().position(|n| *n == format!("{name}_err")) {
+                Some(_) => {}
+            }
+            finished += 1;
+            tables.push((job.seed, job.replica, table));
+        }
+        by_point.push((point, lead, tables));
+    }
+    let names = header.unwrap_or_default();
+    let mut results = Table::new("results.csv", {
+        let mut h: Vec<String> = ["point", "replica", "seed"].map(String::from).to_vec();
+        h.extend(lead_header.iter().cloned());
+        h.extend(names.iter().cloned());
+        h
+    });
+    let kept: Vec<(usize, Option<usize>)> = (0..names.len())
+        .filter(|&c| !names[c].ends_with("_err"))
+        .map(|c| (c, names.iter().position(|n| *n == format!("{}_err", names[c]))))
+        .collect();
+    let mut points = Table::new("points.csv", {
+        let mut h = vec!["point".to_string()];
+        h.extend(lead_header.iter().cloned());
+        h.push("replicas".into());
+        for &(c, e) in &kept {
+            h.push(names[c].clone());
+            h.extend(e.map(|e| names[e].clone()));
+        }
+        h
+    });
+    for (point, lead, tables) in &by_point {
+        for (seed, replica, table) in tables {
+            for row in &table.rows {
+                let mut cells = vec![point.to_string(), replica.to_string(), seed.to_string()];
+                cells.extend(lead.iter().cloned());
+                cells.extend(row.cells().map(String::from));
+                results.push(&cells);
+            }
+        }
+        let Some((_, _, first)) = tables.first() else { continue };
+        let number = |t: &Table, r: usize, c: usize| -> Result<Option<f64>> {
+            t.rows.get(r).map(|row| t.value(row, c, "a number")).transpose().map_err(Into::into)
+        };
+        for r in 0..first.rows.len() {
+            let mut cells = vec![point.to_string()];
+            cells.extend(lead.iter().cloned());
+            cells.push(tables.len().to_string());
+            for &(c, e) in &kept {
+                let mut vals = Vec::new();
+                for (_, _, t) in tables {
+                    vals.extend(number(t, r, c)?);
+                }
+                match e {
                     Some(e) => {
-                        let errs: Vec<f64> = tables.iter().filter_map(|t| t.get(r).map(|row| row[e])).collect();
+                        let mut errs = Vec::new();
+                        for (_, _, t) in tables {
+                            errs.extend(number(t, r, e)?);
+                        }
                         let (m, err) = replica_mean(&vals.iter().copied().zip(errs).collect::<Vec<_>>());
-                        cells.push(format!("{m},{err}"));
+                        cells.extend([m.to_string(), err.to_string()]);
                     }
                     None => cells.push((vals.iter().sum::<f64>() / vals.len() as f64).to_string()),
                 }
             }
-            points.push(format!("{point},{},{},{}", lead.join(","), tables.len(), cells.join(",")));
+            points.push(&cells);
         }
     }
-    let lead_header: Vec<String> = axis_header(sweep)
-        .into_iter()
-        .chain(["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme"].map(String::from))
-        .collect();
-    let table_header = header.unwrap_or_default();
-    let point_header: Vec<String> =
-        table_header
-            .split(',')
-            .filter(|n| !n.ends_with("_err"))
-            .map(|n| {
-                if table_header.split(',').any(|m| m == format!("{n}_err")) { format!("{n},{n}_err") } else { n.into() }
-            })
-            .collect();
-    let results = format!("point,replica,seed,{},{table_header}\n{}", lead_header.join(","), rows.join("\n"));
-    write_atomic(&out.join("results.csv"), &(results + "\n"))?;
-    let pts = format!("point,{},replicas,{}\n{}", lead_header.join(","), point_header.join(","), points.join("\n"));
-    write_atomic(&out.join("points.csv"), &(pts + "\n"))?;
+    write_atomic(&out.join("results.csv"), &results.to_csv())?;
+    write_atomic(&out.join("points.csv"), &points.to_csv())?;
     Ok(finished)
 }
 
@@ -694,36 +688,6 @@ pub fn replica_mean(v: &[(f64, f64)]) -> (f64, f64) {
     let (means, errs): (Vec<f64>, Vec<f64>) = v.iter().copied().unzip();
     let c = combine_replicas(&means, &errs);
     (c.mean, c.stderr.max(c.within_run_stderr))
-}
-
-/// A table the sweep wrote (`results.csv`, `table`) read back: a header and cells as text.
-pub struct Table {
-    columns: HashMap<String, usize>,
-    /// The rows, cells as text.
-    pub rows: Vec<Vec<String>>,
-}
-
-impl Table {
-    /// Parses CSV text (no quoting: the sweep writes none).
-    pub fn parse(text: &str) -> Result<Self> {
-        let mut lines = text.lines();
-        let header = lines.next().ok_or_else(|| anyhow!("empty table"))?;
-        let columns = header.split(',').enumerate().map(|(i, c)| (c.to_string(), i)).collect();
-        let rows = lines.filter(|l| !l.is_empty()).map(|l| l.split(',').map(String::from).collect()).collect();
-        Ok(Self { columns, rows })
-    }
-
-    /// The cell of `row` in `column`.
-    pub fn cell<'a>(&self, row: &'a [String], column: &str) -> Result<&'a str> {
-        let i = *self.columns.get(column).ok_or_else(|| anyhow!("table has no column `{column}`"))?;
-        row.get(i).map(String::as_str).ok_or_else(|| anyhow!("table: a short row"))
-    }
-
-    /// The cell of `row` in `column` as a number.
-    pub fn number(&self, row: &[String], column: &str) -> Result<f64> {
-        let s = self.cell(row, column)?;
-        s.parse().with_context(|| format!("table: `{column}` = {s:?} is not a number"))
-    }
 }
 
 /// A SLURM job-array script for the sweep in `out`: task K runs point K's replicas side by side.

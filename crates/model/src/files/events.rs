@@ -1,0 +1,143 @@
+//! `events.csv`: every crosslink creation and breakage of a run, one line each: the time, the
+//! kind (`Create`, `Break`, `Forced`: [`EventKind`]'s serde names), the channel (`pp`, `pb`:
+//! [`Channel::name`]), the two beads' tags and the pair's length when its window started. Times
+//! and lengths have four decimals.
+
+use crate::kinetics::{Channel, Event, EventKind};
+use biofilm_analysis::lifetimes::LinkEvent;
+use biofilm_analysis::table::{CsvError, Table};
+use serde::{Deserialize, Deserializer};
+use std::io::{self, Write};
+use std::path::Path;
+
+/// The header line of `events.csv` (without its newline).
+pub const HEADER: &str = "time,kind,channel,a,b,length";
+
+/// One logged event, its fields named as the columns.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+pub struct Row {
+    /// Time of the event (τ0).
+    pub time: f64,
+    /// Creation or breakage.
+    pub kind: EventKind,
+    /// The crosslink's channel.
+    #[serde(deserialize_with = "channel")]
+    pub channel: Channel,
+    /// First tag.
+    pub a: u32,
+    /// Second tag.
+    pub b: u32,
+    /// Length of the pair when its window started.
+    pub length: f64,
+}
+
+impl Row {
+    /// The row of event `e` of the window that started at `window_start`.
+    pub fn new(window_start: f64, e: &Event) -> Row {
+        Row { time: window_start + e.offset, kind: e.kind, channel: e.channel, a: e.a, b: e.b, length: e.length }
+    }
+
+    /// The event as the lifetime analysis takes it.
+    pub fn link_event(&self) -> LinkEvent {
+        LinkEvent { time: self.time, kind: self.kind, channel: self.channel.name().into(), a: self.a, b: self.b }
+    }
+}
+
+/// Every channel, to read one back by its name.
+const CHANNELS: [Channel; 2] = [Channel::PolymerPolymer, Channel::PolymerBacterium];
+
+/// What a channel field may hold, for the error.
+struct AnyChannel;
+
+impl serde::de::Expected for AnyChannel {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "a channel ({})", CHANNELS.map(Channel::name).join(", "))
+    }
+}
+
+fn channel<'de, D: Deserializer<'de>>(d: D) -> Result<Channel, D::Error> {
+    let name = <&str>::deserialize(d)?;
+    CHANNELS
+        .into_iter()
+        .find(|c| c.name() == name)
+        .ok_or_else(|| serde::de::Error::invalid_value(serde::de::Unexpected::Str(name), &AnyChannel))
+}
+
+/// One row as its line of the file (without the newline).
+pub fn line(r: &Row) -> String {
+    format!("{:.4},{},{},{},{},{:.4}", r.time, r.kind.name(), r.channel.name(), r.a, r.b, r.length)
+}
+
+/// Writes event `e` of the window that started at `window_start` as one line into `w` (the
+/// runner's own file: nothing is buffered here).
+pub fn write_event(w: &mut impl Write, window_start: f64, e: &Event) -> io::Result<()> {
+    writeln!(w, "{}", line(&Row::new(window_start, e)))
+}
+
+/// Parses the text of an `events.csv`; `path` names it in errors.
+pub fn parse(path: &str, text: &str) -> Result<Vec<Row>, CsvError> {
+    Table::parse(path, text)?.records()
+}
+
+/// Reads an `events.csv`.
+pub fn read(path: &Path) -> Result<Vec<Row>, CsvError> {
+    Table::read(path)?.records()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use biofilm_analysis::lifetimes::lifetimes_by_channel;
+
+    /// Lines as runs have always written them.
+    const OLD: &str = "\
+time,kind,channel,a,b,length
+1.5000,Create,pp,12,345,0.8123
+1.5000,Create,pb,7,9001,0.6000
+2.0000,Break,pp,345,12,0.9000
+2.5000,Forced,pb,7,9001,1.2500
+";
+
+    #[test]
+    fn old_logs_are_read_as_typed_events_and_written_back_byte_for_byte() {
+        let rows = parse("events.csv", OLD).unwrap();
+        assert_eq!(rows.len(), 4);
+        assert_eq!(
+            rows[1],
+            Row { time: 1.5, kind: EventKind::Create, channel: Channel::PolymerBacterium, a: 7, b: 9001, length: 0.6 }
+        );
+        assert_eq!((rows[2].kind, rows[3].kind), (EventKind::Break, EventKind::Forced));
+        let again: String =
+            std::iter::once(HEADER.to_string()).chain(rows.iter().map(line)).map(|l| l + "\n").collect();
+        assert_eq!(again, OLD);
+        // The analysis reads them as link events.
+        let events: Vec<LinkEvent> = rows.iter().map(Row::link_event).collect();
+        let by = lifetimes_by_channel(&events, 3.0).unwrap();
+        assert_eq!((by["pp"].lifetimes[0].duration, by["pb"].forced), (0.5, 1));
+    }
+
+    #[test]
+    fn the_runner_line_is_the_event_at_its_window_time() {
+        let e =
+            Event { offset: 0.25, kind: EventKind::Break, a: 3, b: 4, channel: Channel::PolymerPolymer, length: 0.5 };
+        let mut out = Vec::new();
+        write_event(&mut out, 10.0, &e).unwrap();
+        assert_eq!(String::from_utf8(out).unwrap(), "10.2500,Break,pp,3,4,0.5000\n");
+    }
+
+    #[test]
+    fn a_malformed_log_names_file_line_and_column() {
+        let e = |text: &str| parse("run/events.csv", text).unwrap_err().to_string();
+        let bad = e(&OLD.replace("2.0000,Break", "2.0000,break"));
+        assert!(bad.starts_with("run/events.csv, line 4, column `kind`: `break` is not "), "{bad}");
+        let bad = e(&OLD.replace(",pb,7,9001,0.6", ",bp,7,9001,0.6"));
+        assert!(
+            bad.starts_with("run/events.csv, line 3, column `channel`: `bp` is not ") && bad.contains("(pp, pb)"),
+            "{bad}"
+        );
+        assert_eq!(
+            e(&OLD.replace(",345,12,", ",x,12,")),
+            "run/events.csv, line 4, column `a`: `x` is not a whole number"
+        );
+    }
+}

@@ -1,0 +1,356 @@
+//! A sweep's tables: `results.csv` (one row per finished run: point, replica, seed, the point's
+//! axis values, the model settings, whether and from when it reached its steady state, each
+//! plateau quantity of [`QUANTITIES`] with its error, the event counts and the wall time) and
+//! `points.csv` (per point: axis values, model settings, replicas and steady replicas, each
+//! quantity's replica mean and error). The axis columns (`case`, then the grid keys) sit between
+//! the leading columns and `r`. Reals are written with `{}` (shortest round trip), the wall time
+//! with three decimals.
+//!
+//! A rheology sweep's tables have the columns of the runs' rheology tables instead; they are
+//! written and read as plain [`Table`]s (see [`crate::sweep::collect`]).
+
+use crate::config::{Config, Scheme};
+use crate::files::{scheme_from_name, scheme_name};
+use crate::sweep::QUANTITIES;
+use biofilm_analysis::table::{CsvError, Row, Table};
+use std::path::Path;
+
+/// The model settings every row carries after the point's axes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Model {
+    /// Sticky fraction r.
+    pub r: f64,
+    /// E_e,pp (kBT).
+    pub e_pp: f64,
+    /// E_e,pb (kBT).
+    pub e_pb: f64,
+    /// K_CL.
+    pub k_cl: f64,
+    /// τ_G (τ0).
+    pub tau_g: f64,
+    /// E_a (kBT).
+    pub e_a: f64,
+    /// Kinetics scheme.
+    pub scheme: Scheme,
+}
+
+impl Model {
+    /// The columns, in order.
+    pub const COLUMNS: [&str; 7] = ["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme"];
+
+    /// The settings of a run's configuration.
+    pub fn of(c: &Config) -> Model {
+        let x = &c.crosslinks;
+        Model {
+            r: c.bacteria.sticky_fraction,
+            e_pp: x.e_pp,
+            e_pb: x.e_pb,
+            k_cl: x.k,
+            tau_g: x.tau_g,
+            e_a: x.e_a,
+            scheme: x.scheme,
+        }
+    }
+
+    /// The cells, in [`Model::COLUMNS`] order.
+    pub fn cells(&self) -> Vec<String> {
+        [self.r, self.e_pp, self.e_pb, self.k_cl, self.tau_g, self.e_a]
+            .iter()
+            .map(f64::to_string)
+            .chain([scheme_name(self.scheme)])
+            .collect()
+    }
+
+    fn read(t: &Table, row: &Row) -> Result<Model, CsvError> {
+        let n = |c: &str| t.number(row, c);
+        let c = t.column("scheme")?;
+        let scheme = scheme_from_name(t.text(row, c)).ok_or_else(|| t.bad_value(row, c, "a scheme (paper, ssa)"))?;
+        Ok(Model {
+            r: n("r")?,
+            e_pp: n("e_pp")?,
+            e_pb: n("e_pb")?,
+            k_cl: n("k_cl")?,
+            tau_g: n("tau_g")?,
+            e_a: n("e_a")?,
+            scheme,
+        })
+    }
+}
+
+/// Each quantity of [`QUANTITIES`] as (value, error), in that order.
+pub type Quantities = [(f64, f64); QUANTITIES.len()];
+
+/// The value and error of quantity `name` of [`QUANTITIES`].
+pub fn quantity(q: &Quantities, name: &str) -> (f64, f64) {
+    q[QUANTITIES.iter().position(|n| *n == name).unwrap_or_else(|| panic!("{name} is not one of {QUANTITIES:?}"))]
+}
+
+fn quantity_header() -> impl Iterator<Item = String> {
+    QUANTITIES.iter().flat_map(|q| [q.to_string(), format!("{q}_err")])
+}
+
+fn quantity_cells(q: &Quantities) -> impl Iterator<Item = String> + '_ {
+    q.iter().flat_map(|(v, e)| [v.to_string(), e.to_string()])
+}
+
+fn read_quantities(t: &Table, row: &Row) -> Result<Quantities, CsvError> {
+    let mut q = [(0.0, 0.0); QUANTITIES.len()];
+    for (k, name) in QUANTITIES.iter().enumerate() {
+        q[k] = (t.number(row, name)?, t.number(row, &format!("{name}_err"))?);
+    }
+    Ok(q)
+}
+
+/// The axis columns of a table whose leading columns are `lead`: those between them and `r`.
+fn axes_of(t: &Table, lead: &[&str]) -> Result<Vec<String>, CsvError> {
+    for (k, name) in lead.iter().enumerate() {
+        if t.header.get(k).map(String::as_str) != Some(name) {
+            return Err(CsvError::MissingColumn {
+                path: t.path.clone(),
+                column: format!("{name} (as column {})", k + 1),
+            });
+        }
+    }
+    let r = t.column("r")?;
+    Ok(t.header[lead.len().min(r)..r].to_vec())
+}
+
+fn axis_cells(t: &Table, row: &Row, n: usize, from: usize) -> Vec<String> {
+    (from..from + n).map(|c| t.text(row, c).to_string()).collect()
+}
+
+/// One finished run of `results.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunResult {
+    /// Grid point.
+    pub point: usize,
+    /// Replica.
+    pub replica: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The point's axis values as text, in [`Results::axes`] order.
+    pub axes: Vec<String>,
+    /// The model settings.
+    pub model: Model,
+    /// Whether it reached a steady state.
+    pub steady_state: bool,
+    /// Where its steady-state window starts (τ0).
+    pub t_steady: f64,
+    /// Plateau values with their errors.
+    pub plateaus: Quantities,
+    /// Crosslinks created.
+    pub events_created: u64,
+    /// Crosslinks broken by the kinetics.
+    pub events_broken: u64,
+    /// Crosslinks broken for exceeding R_max.
+    pub events_forced: u64,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+}
+
+/// `results.csv`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Results {
+    /// The axis columns (`case`, then the grid keys).
+    pub axes: Vec<String>,
+    /// One row per finished run.
+    pub rows: Vec<RunResult>,
+}
+
+const RESULT_LEAD: [&str; 3] = ["point", "replica", "seed"];
+
+impl Results {
+    /// The column names.
+    pub fn header(&self) -> Vec<String> {
+        let mut h: Vec<String> = RESULT_LEAD.map(String::from).to_vec();
+        h.extend(self.axes.iter().cloned());
+        h.extend(Model::COLUMNS.map(String::from));
+        h.extend(["steady_state", "t_steady"].map(String::from));
+        h.extend(quantity_header());
+        h.extend(["events_created", "events_broken", "events_forced", "wall_s"].map(String::from));
+        h
+    }
+
+    /// The table as CSV text.
+    pub fn to_csv(&self) -> String {
+        let mut t = Table::new("results.csv", self.header());
+        for r in &self.rows {
+            let mut cells = vec![r.point.to_string(), r.replica.to_string(), r.seed.to_string()];
+            cells.extend(r.axes.iter().cloned());
+            cells.extend(r.model.cells());
+            cells.extend([r.steady_state.to_string(), r.t_steady.to_string()]);
+            cells.extend(quantity_cells(&r.plateaus));
+            cells.extend([r.events_created, r.events_broken, r.events_forced].map(|n| n.to_string()));
+            cells.push(format!("{:.3}", r.wall_s));
+            t.push(&cells);
+        }
+        t.to_csv()
+    }
+
+    /// Parses a `results.csv`; `path` names it in errors.
+    pub fn parse(path: &str, text: &str) -> Result<Results, CsvError> {
+        let t = Table::parse(path, text)?;
+        let axes = axes_of(&t, &RESULT_LEAD)?;
+        let mut rows = Vec::with_capacity(t.rows.len());
+        for row in &t.rows {
+            let whole = |c: &str| t.value::<u64>(row, t.column(c)?, "a whole number");
+            rows.push(RunResult {
+                point: whole("point")? as usize,
+                replica: whole("replica")? as usize,
+                seed: whole("seed")?,
+                axes: axis_cells(&t, row, axes.len(), RESULT_LEAD.len()),
+                model: Model::read(&t, row)?,
+                steady_state: t.value(row, t.column("steady_state")?, "true or false")?,
+                t_steady: t.number(row, "t_steady")?,
+                plateaus: read_quantities(&t, row)?,
+                events_created: whole("events_created")?,
+                events_broken: whole("events_broken")?,
+                events_forced: whole("events_forced")?,
+                wall_s: t.number(row, "wall_s")?,
+            });
+        }
+        Ok(Results { axes, rows })
+    }
+}
+
+/// One point of `points.csv`: the means over its finished replicas.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointMeans {
+    /// Grid point.
+    pub point: usize,
+    /// The point's axis values as text, in [`Points::axes`] order.
+    pub axes: Vec<String>,
+    /// The model settings.
+    pub model: Model,
+    /// Replicas finished.
+    pub replicas: usize,
+    /// Of which reached a steady state.
+    pub steady_replicas: usize,
+    /// Replica means with their errors ([`crate::sweep::replica_mean`]).
+    pub means: Quantities,
+}
+
+/// `points.csv`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Points {
+    /// The axis columns (`case`, then the grid keys).
+    pub axes: Vec<String>,
+    /// One row per point with a finished run.
+    pub rows: Vec<PointMeans>,
+}
+
+impl Points {
+    /// The column names.
+    pub fn header(&self) -> Vec<String> {
+        let mut h = vec!["point".to_string()];
+        h.extend(self.axes.iter().cloned());
+        h.extend(Model::COLUMNS.map(String::from));
+        h.extend(["replicas", "steady_replicas"].map(String::from));
+        h.extend(quantity_header());
+        h
+    }
+
+    /// The text of axis `name` at `row`, if the table has that axis.
+    pub fn axis<'a>(&self, row: &'a PointMeans, name: &str) -> Option<&'a str> {
+        self.axes.iter().position(|a| a == name).map(|k| row.axes[k].as_str())
+    }
+
+    /// The table as CSV text.
+    pub fn to_csv(&self) -> String {
+        let mut t = Table::new("points.csv", self.header());
+        for p in &self.rows {
+            let mut cells = vec![p.point.to_string()];
+            cells.extend(p.axes.iter().cloned());
+            cells.extend(p.model.cells());
+            cells.extend([p.replicas.to_string(), p.steady_replicas.to_string()]);
+            cells.extend(quantity_cells(&p.means));
+            t.push(&cells);
+        }
+        t.to_csv()
+    }
+
+    /// Parses a `points.csv`; `path` names it in errors.
+    pub fn parse(path: &str, text: &str) -> Result<Points, CsvError> {
+        let t = Table::parse(path, text)?;
+        let axes = axes_of(&t, &["point"])?;
+        let mut rows = Vec::with_capacity(t.rows.len());
+        for row in &t.rows {
+            let whole = |c: &str| t.value::<usize>(row, t.column(c)?, "a whole number");
+            rows.push(PointMeans {
+                point: whole("point")?,
+                axes: axis_cells(&t, row, axes.len(), 1),
+                model: Model::read(&t, row)?,
+                replicas: whole("replicas")?,
+                steady_replicas: whole("steady_replicas")?,
+                means: read_quantities(&t, row)?,
+            });
+        }
+        Ok(Points { axes, rows })
+    }
+
+    /// Reads a `points.csv`.
+    pub fn read(path: &Path) -> Result<Points, CsvError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| CsvError::Io { path: name.clone(), source })?;
+        Points::parse(&name, &text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `results.csv` and a `points.csv` as sweeps have always written them (one grid key).
+    const OLD_RESULTS: &str = "\
+point,replica,seed,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,steady_state,t_steady,n_pp,n_pp_err,n_pb,n_pb_err,x,x_err,y,y_err,rg,rg_err,anchored_bacteria,anchored_bacteria_err,temperature,temperature_err,events_created,events_broken,events_forced,wall_s
+0,0,1234567,3.0,0.5,4,4,3,0.5,4,ssa,true,3.25,41.5,0.8,17.25,0.5,0.7063829787234043,0.01,0.2936170212765957,0.01,2.5,0.01,1,0,1.0012,0.001,120,80,3,12.346
+1,1,99,300.0,0.5,4,4,300,0.5,4,paper,false,9.75,60,1.5,0.5,0.5,0.9917355371900827,0.0082,0.008264462809917356,0.0082,2.25,0.02,0.5,0.5,0.998,0.002,55,30,0,NaN
+";
+    const OLD_POINTS: &str = "\
+point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_pp,n_pp_err,n_pb,n_pb_err,x,x_err,y,y_err,rg,rg_err,anchored_bacteria,anchored_bacteria_err,temperature,temperature_err
+0,3.0,0.5,4,4,3,0.5,4,ssa,2,1,41.5,0.8,17.25,0.5,0.7063829787234043,0.01,0.2936170212765957,0.01,2.5,0.01,1,0,1.0012,0.001
+";
+
+    #[test]
+    fn old_tables_are_read_by_name_and_written_back_byte_for_byte() {
+        let r = Results::parse("results.csv", OLD_RESULTS).unwrap();
+        assert_eq!(r.axes, ["crosslinks.k"]);
+        let (a, b) = (&r.rows[0], &r.rows[1]);
+        assert_eq!((a.point, a.replica, a.seed, a.axes[0].as_str()), (0, 0, 1234567, "3.0"));
+        assert_eq!((a.model.k_cl, a.model.scheme, b.model.scheme), (3.0, Scheme::Ssa, Scheme::Paper));
+        assert_eq!((a.steady_state, b.steady_state, a.t_steady), (true, false, 3.25));
+        assert_eq!(
+            (quantity(&a.plateaus, "n_pb"), quantity(&a.plateaus, "temperature")),
+            ((17.25, 0.5), (1.0012, 0.001))
+        );
+        assert_eq!((a.events_created, a.events_forced, a.wall_s), (120, 3, 12.346));
+        assert!(b.wall_s.is_nan());
+        assert_eq!(r.to_csv(), OLD_RESULTS);
+        let p = Points::parse("points.csv", OLD_POINTS).unwrap();
+        assert_eq!(
+            (p.rows[0].replicas, p.rows[0].steady_replicas, p.axis(&p.rows[0], "crosslinks.k")),
+            (2, 1, Some("3.0"))
+        );
+        assert_eq!(quantity(&p.rows[0].means, "x"), (0.7063829787234043, 0.01));
+        assert_eq!(p.to_csv(), OLD_POINTS);
+        // A sweep without axes: the model columns follow the leading ones.
+        let none = Points { axes: Vec::new(), rows: Vec::new() };
+        assert_eq!(Points::parse("p.csv", &none.to_csv()).unwrap(), none);
+    }
+
+    #[test]
+    fn malformed_tables_name_file_line_and_column() {
+        let e = |text: &str| Points::parse("sweep/points.csv", text).unwrap_err().to_string();
+        assert_eq!(
+            e(&OLD_POINTS.replace(",ssa,2,1,", ",ssa,two,1,")),
+            "sweep/points.csv, line 2, column `replicas`: `two` is not a whole number"
+        );
+        assert_eq!(
+            e(&OLD_POINTS.replace(",ssa,", ",gillespie,")),
+            "sweep/points.csv, line 2, column `scheme`: `gillespie` is not a scheme (paper, ssa)"
+        );
+        assert_eq!(e(&OLD_POINTS.replace(",x_err,", ",xerr,")), "sweep/points.csv: missing column `x_err`");
+        let bad = Results::parse("results.csv", &OLD_RESULTS.replace(",true,", ",yes,")).unwrap_err().to_string();
+        assert_eq!(bad, "results.csv, line 2, column `steady_state`: `yes` is not true or false");
+    }
+}
