@@ -1,12 +1,12 @@
 //! `biofilm check-kinetics`: the τ_G / E_a sensitivity study of [`biofilm_model::kinetics_check`].
 
-use anyhow::{Context, Result};
-use biofilm_model::config::Scheme;
+use anyhow::Result;
+use biofilm_model::files::sweep_tables::Points;
+use biofilm_model::files::{scheme_from_name, scheme_name};
 use biofilm_model::kinetics_check;
 use biofilm_model::runner::write_atomic;
 use biofilm_model::sweep::{RunOptions, Sweep};
 use clap::Args;
-use std::fs;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `biofilm check-kinetics`.
@@ -49,11 +49,8 @@ pub fn run(args: &CheckKineticsArgs) -> Result<()> {
     let subset = match &args.scheme {
         None => None,
         Some(name) => {
-            let scheme = match name.as_str() {
-                "paper" => Scheme::Paper,
-                "ssa" => Scheme::Ssa,
-                _ => anyhow::bail!("--scheme {name}: allowed: paper, ssa"),
-            };
+            let scheme =
+                scheme_from_name(name).ok_or_else(|| anyhow::anyhow!("--scheme {name}: allowed: paper, ssa"))?;
             let mut points = Vec::new();
             for p in 0..s.n_points() {
                 if s.point_config(p)?.crosslinks.scheme == scheme {
@@ -65,15 +62,15 @@ pub fn run(args: &CheckKineticsArgs) -> Result<()> {
     };
     let opts = RunOptions { jobs: args.jobs, subset, ..RunOptions::default() };
     crate::sweep::run_with_bar(&s, &args.out, &opts, args.quiet)?;
-    let points = fs::read_to_string(args.out.join("points.csv")).context("reading points.csv")?;
-    let report = kinetics_check::analyse(&points)?;
+    let points = Points::read(&args.out.join("points.csv"))?;
+    let report = kinetics_check::analyse(&points.rows)?;
     write_atomic(&args.out.join("kinetics-check.json"), &serde_json::to_string_pretty(&report)?)?;
     let md = kinetics_check::markdown(&report);
     write_atomic(&args.out.join("kinetics-check.md"), &md)?;
     for v in &report.verdicts {
         println!(
             "{:>5} {:>4} vs {:<5}: {} (min p = {:.3}, max |Δ|/σ = {:.1}, min trend p = {:.3}; agree up to {}){}",
-            v.scheme,
+            scheme_name(v.scheme),
             v.quantity,
             v.varied,
             if v.independent { "independent" } else { "DEPENDS" },

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use biofilm_analysis::fit::{FitOptions, TwoChannelFit, fit_two_channel, plot_two_channel};
-use biofilm_analysis::table::{Point, Table};
+use biofilm_analysis::fit_input::{FitInput, Point};
 use clap::{Args, Subcommand};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -65,7 +65,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
 }
 
 fn two_channel(a: &TwoChannelArgs) -> Result<()> {
-    let table = Table::read(&a.table)?;
+    let table = FitInput::read(&a.table)?;
     table.require_points(if a.r0_fixed { 2 } else { 3 })?;
     let opts = FitOptions {
         bootstrap: a.bootstrap,

@@ -1,7 +1,6 @@
 //! `biofilm`: the command line of the biofilm simulator.
 
 mod analyze;
-mod analyze_sweep;
 mod bench;
 mod check_kinetics;
 mod fit;

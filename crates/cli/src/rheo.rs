@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use biofilm_analysis::plot::{self, ErrorSeries, Series};
 use biofilm_model::config::Config;
+use biofilm_model::files::rheology;
 use biofilm_model::rheo::{self, Mode, Protocol};
 use clap::{Args, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -152,12 +153,7 @@ fn plot(s: &rheo::Summary, out: &Path) -> Result<()> {
         )?;
     }
     if s.green_kubo_viscosity.is_some() {
-        let text = std::fs::read_to_string(out.join("relaxation.csv"))?;
-        let points = text
-            .lines()
-            .skip(1)
-            .filter_map(|l| l.split_once(',').and_then(|(t, g)| Some((t.parse().ok()?, g.parse().ok()?))))
-            .collect();
+        let points = rheology::read_relaxation(&out.join("relaxation.csv"))?;
         plot::time_series(
             &out.join("relaxation"),
             "Stress relaxation G(t)",

@@ -1,13 +1,16 @@
 //! `biofilm-model`: the biofilm of `MODEL.md` on the DPD engine.
 //!
 //! [`config`] holds every parameter, [`builder`] makes the system, [`kinetics`] is the crosslink
-//! kinetic Monte Carlo.
+//! kinetic Monte Carlo, [`files`] writes and reads every output file, [`analyze`] analyses run and
+//! sweep directories.
 
 #![warn(missing_docs)]
 
+pub mod analyze;
 pub mod biofilm;
 pub mod builder;
 pub mod config;
+pub mod files;
 pub mod kinetics;
 pub mod kinetics_check;
 pub mod rheo;

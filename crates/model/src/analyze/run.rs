@@ -1,0 +1,157 @@
+//! The analysis of one run directory.
+
+use super::observation_end;
+use crate::config::Config;
+use crate::files::{events, timeseries, trajectory};
+use crate::runner::{steady_state, write_atomic};
+use anyhow::{Context, Result, bail};
+use biofilm_analysis::lifetimes::{self, LinkEvent};
+use biofilm_analysis::network;
+use biofilm_analysis::plot::{self, Series};
+use biofilm_analysis::report::{ChannelReport, Figure, NetworkReport, PlateauRow, RunReport};
+use biofilm_analysis::table::Table;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+/// Analyses the run in `dir` into `out`: `analysis.json`, `report.md`, a survival table per
+/// channel and the figures; returns the path of `report.md`. The plateau values are the run's
+/// steady state ([`steady_state`]); the lifetimes come from `events.csv`, censored at
+/// [`observation_end`]; the network is that of the last frame of `trajectory.gsd`, checked
+/// against the time series at its step.
+pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
+    for f in ["timeseries.csv", "events.csv", "config.toml"] {
+        if !dir.join(f).exists() {
+            bail!("{} is not a run directory: it has no {f}", dir.display());
+        }
+    }
+    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let config_path = dir.join("config.toml");
+    let config = Config::from_toml(&fs::read_to_string(&config_path)?)
+        .with_context(|| format!("in {}", config_path.display()))?;
+    let mut notes = Vec::new();
+
+    // Plateau values: the run's steady state, found as `summary.json` finds it.
+    let rows = timeseries::read(&dir.join("timeseries.csv"))?;
+    let steady = steady_state(dir, config.run.equilibration)?;
+    let window = rows.iter().filter(|r| r.time >= steady.from_time - 1e-9).count();
+    let plateau_window = format!(
+        "{}; errors corrected for autocorrelation (statistical inefficiency g). Steady state reached: {} ({})",
+        steady.window, steady.reached, steady.test
+    );
+    let plateau = [
+        ("n_pp", &steady.n_pp),
+        ("n_pb", &steady.n_pb),
+        ("x", &steady.x),
+        ("y", &steady.y),
+        ("rg", &steady.rg),
+        ("anchored_bacteria", &steady.anchored_bacteria),
+    ]
+    .into_iter()
+    .map(|(name, p)| PlateauRow { name: name.into(), mean: p.mean, stderr: p.stderr, samples: window })
+    .collect::<Vec<_>>();
+
+    // Lifetimes.
+    let events: Vec<LinkEvent> = events::read(&dir.join("events.csv"))?.iter().map(events::Row::link_event).collect();
+    let end = observation_end(&config, rows.last().map_or(0.0, |r| r.time));
+    let by_channel = lifetimes::lifetimes_by_channel(&events, end).context("events.csv")?;
+    let mut channels = Vec::new();
+    let mut curves = Vec::new();
+    let mut references = Vec::new();
+    for (channel, set) in &by_channel {
+        let curve = lifetimes::kaplan_meier(&set.lifetimes);
+        let summary = lifetimes::summarize(&set.lifetimes);
+        let file = format!("survival_{channel}.csv");
+        let mut csv = Table::new(&file, ["t", "survival", "stderr", "at_risk", "breaks"].map(String::from).to_vec());
+        for p in &curve {
+            csv.push(&[
+                p.t.to_string(),
+                p.survival.to_string(),
+                p.stderr.to_string(),
+                p.at_risk.to_string(),
+                p.breaks.to_string(),
+            ]);
+        }
+        write_atomic(&out.join(&file), &csv.to_csv())?;
+        curves.push(Series { name: channel.clone(), points: curve.iter().map(|p| (p.t, p.survival)).collect() });
+        // The exponential law of the MLE mean, down to the lowest survival measured.
+        let mean = summary.mean_exponential.value;
+        let lowest = curve.iter().map(|p| p.survival).filter(|&s| s > 0.0).fold(1.0, f64::min);
+        let t_max = summary.restricted_to.min(-mean * lowest.ln());
+        references.push(Series {
+            name: format!("{channel}: exp(−t/{mean:.3})"),
+            points: if mean.is_finite() && mean > 0.0 {
+                (0..=50).map(|k| k as f64 * t_max / 50.0).map(|t| (t, (-t / mean).exp())).collect()
+            } else {
+                Vec::new()
+            },
+        });
+        channels.push(ChannelReport {
+            channel: channel.clone(),
+            summary,
+            forced: set.forced,
+            unmatched_breaks: set.unmatched_breaks,
+            survival_table: file,
+        });
+    }
+
+    // Network of the last frame.
+    let gsd_path = dir.join("trajectory.gsd");
+    let network = if gsd_path.exists() {
+        let (step, net) = trajectory::last_frame_network(&gsd_path)?;
+        let summary = network::analyze(&net).with_context(|| format!("network of {}", gsd_path.display()))?;
+        let check = rows.iter().find(|r| r.step == step).map(|r| {
+            let ok = summary.crosslinks_pp == r.n_pp
+                && summary.crosslinks_pb == r.n_pb
+                && summary.anchored_bacteria == r.anchored_bacteria;
+            format!(
+                "timeseries.csv at step {step}: N_pp {}, N_pb {}, anchored {} ({})",
+                r.n_pp,
+                r.n_pb,
+                r.anchored_bacteria,
+                if ok { "agrees" } else { "DISAGREES" }
+            )
+        });
+        Some(NetworkReport { step, time: step as f64 * config.run.dt, summary, check })
+    } else {
+        notes.push("no trajectory.gsd: no network analysis".into());
+        None
+    };
+
+    // Figures.
+    let mut figures = Vec::new();
+    let column_series = |label: &str, value: fn(&timeseries::Row) -> f64| Series {
+        name: label.into(),
+        points: rows.iter().map(|r| (r.time, value(r))).collect(),
+    };
+    if !rows.is_empty() {
+        let counts = [column_series("N_pp", |r| r.n_pp as f64), column_series("N_pb", |r| r.n_pb as f64)];
+        plot::time_series(&out.join("crosslinks"), "Crosslinks", "number of crosslinks", &counts)?;
+        figures.push(Figure { caption: "Crosslink numbers N_pp(t), N_pb(t)".into(), png: "crosslinks.png".into() });
+        plot::time_series(&out.join("rg"), "Chain radius of gyration", "Rg (rc)", &[column_series("Rg", |r| r.rg)])?;
+        figures.push(Figure { caption: "Mean chain radius of gyration Rg(t)".into(), png: "rg.png".into() });
+    }
+    if curves.iter().any(|c| c.points.len() > 1) {
+        plot::survival_curves(&out.join("survival"), "Crosslink survival (Kaplan–Meier)", &curves, &references)?;
+        figures.push(Figure {
+            caption: "Kaplan–Meier survival per channel, with the exponential law of the MLE mean".into(),
+            png: "survival.png".into(),
+        });
+    } else {
+        notes.push("no crosslink broke: no survival plot".into());
+    }
+
+    let report = RunReport {
+        run: dir.display().to_string(),
+        plateau_window,
+        plateau,
+        lifetimes_end: end,
+        lifetimes: channels,
+        network,
+        figures,
+        notes,
+    };
+    write_atomic(&out.join("analysis.json"), &serde_json::to_string_pretty(&report)?)?;
+    let md = out.join("report.md");
+    write_atomic(&md, &report.markdown())?;
+    Ok(md)
+}
