@@ -235,37 +235,146 @@ impl Table {
     /// The field of `row` in column `c` deserialized from its text with serde: an enum of unit
     /// variants (spelled as its serde names), a string.
     pub fn named<T: DeserializeOwned>(&self, row: &Row, c: usize) -> Result<T, CsvError> {
-        let text: &str = &row.cells[c];
-        T::deserialize(text.into_deserializer())
-            .map_err(|e: serde::de::value::Error| self.bad_value(row, c, format!("valid: {e}")))
+        T::deserialize(Cell { text: &row.cells[c], column: c }).map_err(|e| self.bad_value(row, c, e.at(c).expected))
     }
 
     /// Every row as a serde record whose fields are named by the header (extra columns are
-    /// ignored unless `T` denies unknown fields; a missing column is a missing field).
+    /// ignored unless `T` denies unknown fields; a missing column is a missing field). Numbers
+    /// and booleans are parsed from their text, enums of unit variants read by their serde names.
     pub fn records<T: DeserializeOwned>(&self) -> Result<Vec<T>, CsvError> {
-        let header = csv::StringRecord::from(self.header.clone());
         self.rows
             .iter()
             .map(|row| {
-                row.cells.deserialize(Some(&header)).map_err(|e| match e.kind() {
-                    csv::ErrorKind::Deserialize { err, .. } => match err.field() {
-                        Some(c) => self.bad_value(row, c as usize, deserialize_reason(err)),
-                        None => CsvError::Syntax { path: self.path.clone(), line: row.line, message: err.to_string() },
-                    },
-                    _ => CsvError::Syntax { path: self.path.clone(), line: row.line, message: e.to_string() },
+                let fields = Fields { header: &self.header, row, next: 0 };
+                T::deserialize(serde::de::value::MapAccessDeserializer::new(fields)).map_err(|e: CellError| {
+                    match e.column {
+                        Some(c) => self.bad_value(row, c, e.expected),
+                        None => CsvError::Syntax { path: self.path.clone(), line: row.line, message: e.expected },
+                    }
                 })
             })
             .collect()
     }
 }
 
-/// What a field should have been, from serde's complaint ("invalid float literal" → "a number").
-fn deserialize_reason(err: &csv::DeserializeError) -> String {
-    match err.kind() {
-        csv::DeserializeErrorKind::ParseFloat(_) => "a number".into(),
-        csv::DeserializeErrorKind::ParseInt(_) => "a whole number".into(),
-        csv::DeserializeErrorKind::ParseBool(_) => "true or false".into(),
-        other => format!("valid: {other}"),
+/// The fields of a row as a serde map from column name to field.
+struct Fields<'a> {
+    header: &'a [String],
+    row: &'a Row,
+    next: usize,
+}
+
+impl<'de> serde::de::MapAccess<'de> for Fields<'de> {
+    type Error = CellError;
+
+    fn next_key_seed<K: serde::de::DeserializeSeed<'de>>(&mut self, seed: K) -> Result<Option<K::Value>, CellError> {
+        match self.header.get(self.next) {
+            Some(name) => seed.deserialize(name.as_str().into_deserializer()).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    fn next_value_seed<V: serde::de::DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, CellError> {
+        let cell = Cell { text: &self.row.cells[self.next], column: self.next };
+        self.next += 1;
+        seed.deserialize(cell).map_err(|e| e.at(self.next - 1))
+    }
+}
+
+/// A field being deserialized: its text and its column.
+struct Cell<'a> {
+    text: &'a str,
+    column: usize,
+}
+
+/// Why a field could not be deserialized, and which column it is in (none: the record as a
+/// whole, e.g. a missing field).
+#[derive(Debug)]
+struct CellError {
+    column: Option<usize>,
+    expected: String,
+}
+
+impl CellError {
+    /// The error placed in column `column` (serde's complaint becomes what the field is not:
+    /// "valid: unknown variant …").
+    fn at(self, column: usize) -> CellError {
+        match self.column {
+            Some(_) => self,
+            None => CellError { column: Some(column), expected: format!("valid: {}", self.expected) },
+        }
+    }
+}
+
+impl std::fmt::Display for CellError {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(&self.expected)
+    }
+}
+
+impl std::error::Error for CellError {}
+
+impl serde::de::Error for CellError {
+    fn custom<M: std::fmt::Display>(msg: M) -> Self {
+        CellError { column: None, expected: msg.to_string() }
+    }
+}
+
+impl Cell<'_> {
+    /// The field parsed with [`FromStr`], or the error saying it should have been `expected`.
+    fn parse<T: FromStr>(&self, expected: &str) -> Result<T, CellError> {
+        self.text.parse().map_err(|_| CellError { column: Some(self.column), expected: expected.into() })
+    }
+}
+
+/// Deserializer methods that parse the field's text and visit the value.
+macro_rules! parsed {
+    ($($method:ident => $visit:ident, $expected:literal;)*) => {
+        $(fn $method<V: serde::de::Visitor<'de>>(self, visitor: V) -> Result<V::Value, CellError> {
+            let v = self.parse($expected)?;
+            visitor.$visit(v)
+        })*
+    };
+}
+
+impl<'de> serde::Deserializer<'de> for Cell<'de> {
+    type Error = CellError;
+
+    fn deserialize_any<V: serde::de::Visitor<'de>>(self, visitor: V) -> Result<V::Value, CellError> {
+        visitor.visit_borrowed_str(self.text)
+    }
+
+    parsed! {
+        deserialize_bool => visit_bool, "true or false";
+        deserialize_i8 => visit_i8, "a whole number";
+        deserialize_i16 => visit_i16, "a whole number";
+        deserialize_i32 => visit_i32, "a whole number";
+        deserialize_i64 => visit_i64, "a whole number";
+        deserialize_u8 => visit_u8, "a whole number";
+        deserialize_u16 => visit_u16, "a whole number";
+        deserialize_u32 => visit_u32, "a whole number";
+        deserialize_u64 => visit_u64, "a whole number";
+        deserialize_f32 => visit_f32, "a number";
+        deserialize_f64 => visit_f64, "a number";
+    }
+
+    fn deserialize_option<V: serde::de::Visitor<'de>>(self, visitor: V) -> Result<V::Value, CellError> {
+        if self.text.is_empty() { visitor.visit_none() } else { visitor.visit_some(self) }
+    }
+
+    fn deserialize_enum<V: serde::de::Visitor<'de>>(
+        self,
+        _name: &'static str,
+        _variants: &'static [&'static str],
+        visitor: V,
+    ) -> Result<V::Value, CellError> {
+        let text = serde::de::value::BorrowedStrDeserializer::<CellError>::new(self.text);
+        visitor.visit_enum(text)
+    }
+
+    serde::forward_to_deserialize_any! {
+        i128 u128 char str string bytes byte_buf unit unit_struct newtype_struct seq tuple tuple_struct map
+        struct identifier ignored_any
     }
 }
 
