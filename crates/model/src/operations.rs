@@ -8,6 +8,7 @@
 use crate::biofilm::Observables;
 use crate::builder::bond_types;
 use crate::config::Config;
+use crate::files::{events, timeseries};
 use crate::run_loop::{Operation, RunState, Trigger};
 use anyhow::{Context, Result};
 use biofilm_engine::gsd::GsdWriter;
@@ -64,7 +65,7 @@ impl Operation for CrosslinkUpdater {
         let clock = Instant::now();
         let events = state.bio.update_crosslinks();
         state.kinetics_wall_s += clock.elapsed().as_secs_f64();
-        state.events.extend(events.into_iter().map(|e| (t0 + e.offset, e)));
+        state.events.extend(events.into_iter().map(|e| (t0, e)));
         Ok(())
     }
 }
@@ -110,12 +111,9 @@ pub struct EventsWriter {
 }
 
 impl EventsWriter {
-    /// Header of `events.csv`.
-    pub const HEADER: &str = "time,kind,channel,a,b,length";
-
     /// A new `path`, written on the kinetics schedule of `config`.
     pub fn create(path: &Path, config: &Config) -> Result<Self> {
-        Ok(Self { log: LogFile::create(path, Self::HEADER)?, trigger: CrosslinkUpdater::schedule(config)? })
+        Ok(Self { log: LogFile::create(path, events::HEADER)?, trigger: CrosslinkUpdater::schedule(config)? })
     }
 
     /// Continues `path` from a checkpoint's saved value.
@@ -132,8 +130,8 @@ impl Operation for EventsWriter {
         self.trigger
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
-        for (t, e) in &state.events {
-            writeln!(self.log.file, "{:.4},{:?},{},{},{},{:.4}", t, e.kind, e.channel.name(), e.a, e.b, e.length)?;
+        for (t0, e) in &state.events {
+            events::write_event(&mut self.log.file, *t0, e)?;
         }
         Ok(())
     }
@@ -156,7 +154,7 @@ impl TimeseriesWriter {
 
     /// A new `path`.
     pub fn create(path: &Path, config: &Config) -> Result<Self> {
-        Ok(Self { log: LogFile::create(path, crate::runner::CSV_HEADER)?, trigger: Self::schedule(config)? })
+        Ok(Self { log: LogFile::create(path, timeseries::HEADER)?, trigger: Self::schedule(config)? })
     }
 
     /// Continues `path` from a checkpoint's saved value.
@@ -177,7 +175,7 @@ impl Operation for TimeseriesWriter {
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
         let o = state.bio.observables();
-        writeln!(self.log.file, "{}", crate::runner::csv_row(&o))?;
+        writeln!(self.log.file, "{}", timeseries::line(&(&o).into()))?;
         state.sample = Some(o);
         Ok(())
     }
@@ -317,6 +315,21 @@ mod tests {
     use crate::biofilm::Biofilm;
     use crate::builder;
     use crate::run_loop::{RunLoop, StepBudget};
+
+    #[test]
+    fn observation_ends_with_the_last_window() {
+        let mut c = Config::default();
+        (c.run.equilibration, c.crosslinks.tau_g) = (5.0, 2.0);
+        let end = |c: &Config, t: f64| CrosslinkUpdater::observation_end(c, t).unwrap();
+        // Windows at t0 = 2, 4, …, 64 by t = 65 (equilibration included); ssa events of the
+        // last one run to 66.
+        c.crosslinks.scheme = crate::config::Scheme::Ssa;
+        assert!((end(&c, 65.0) - 66.0).abs() < 1e-9 && (end(&c, 64.0) - 66.0).abs() < 1e-9);
+        c.crosslinks.scheme = crate::config::Scheme::Paper;
+        assert!((end(&c, 65.0) - 64.0).abs() < 1e-9 && (end(&c, 63.99) - 62.0).abs() < 1e-9);
+        // No window yet: the last sample.
+        assert_eq!(end(&c, 1.5), 1.5);
+    }
 
     /// The smallest operation in use: a sampler beside the crosslink updater, recording at every
     /// step the step and the number of kinetics windows done. It shows the one kinetics

@@ -89,7 +89,8 @@ impl Trigger {
 pub struct RunState {
     /// The simulation and its crosslinks.
     pub bio: Biofilm,
-    /// Crosslink events of the current step with their times (τ0), cleared before each step.
+    /// Crosslink events of the current step, each with the start time of its window (τ0; an
+    /// event happened at that time plus its offset), cleared before each step.
     pub events: Vec<(f64, Event)>,
     /// The observables sampled at the current step, if a writer sampled them (cleared before
     /// each step), for later operations of the same step.
