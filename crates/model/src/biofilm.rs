@@ -6,38 +6,9 @@ use crate::builder::{Built, Role, bond_types};
 use crate::config::Config;
 use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, Link};
 use biofilm_engine::{EngineError, Settings, Simulation, SimulationState};
-use serde::Serialize;
 
-/// The model's observables at one moment.
-#[derive(Clone, Debug, Serialize)]
-pub struct Observables {
-    /// Step.
-    pub step: u64,
-    /// Time (τ0).
-    pub time: f64,
-    /// Kinetic temperature (kBT).
-    pub temperature: f64,
-    /// Pressure.
-    pub pressure: f64,
-    /// DPD conservative energy per bead.
-    pub e_pair: f64,
-    /// Backbone bond energy per bead.
-    pub e_backbone: f64,
-    /// Crosslink bond energy per bead.
-    pub e_crosslink: f64,
-    /// Polymer–polymer crosslinks.
-    pub n_pp: usize,
-    /// Polymer–bacterium crosslinks.
-    pub n_pb: usize,
-    /// x = N_pp / (N_pp + N_pb) (0 without crosslinks).
-    pub x: f64,
-    /// y = N_pb / (N_pp + N_pb) (0 without crosslinks).
-    pub y: f64,
-    /// Mean radius of gyration of the chains (unwrapped positions).
-    pub rg: f64,
-    /// Bacteria holding at least one crosslink.
-    pub anchored_bacteria: usize,
-}
+/// The model's observables at one moment: one row of `timeseries.csv`.
+pub use crate::files::timeseries::Row as Observables;
 
 /// The engine settings a configuration asks for.
 fn engine_settings(config: &Config) -> Settings {
@@ -105,11 +76,6 @@ impl Biofilm {
     /// Role of each tag.
     pub fn roles(&self) -> &[Role] {
         &self.roles
-    }
-
-    /// The kinetics' rate law and scheme.
-    pub fn kinetics(&self) -> &Crosslinker {
-        &self.kinetics
     }
 
     /// Channel of a crosslink between `a` and `b`, if their roles allow one.

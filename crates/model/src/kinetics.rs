@@ -190,11 +190,6 @@ impl Crosslinker {
         }
     }
 
-    /// The rate law.
-    pub fn rates(&self) -> &Rates {
-        &self.rates
-    }
-
     fn is_free(&self, t: u32) -> bool {
         self.partner[t as usize] == FREE
     }

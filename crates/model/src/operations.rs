@@ -175,7 +175,7 @@ impl Operation for TimeseriesWriter {
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
         let o = state.bio.observables();
-        writeln!(self.log.file, "{}", timeseries::line(&(&o).into()))?;
+        writeln!(self.log.file, "{}", timeseries::line(&o))?;
         state.sample = Some(o);
         Ok(())
     }

@@ -78,11 +78,6 @@ impl Trigger {
         let last = k - (k - self.phase) % self.period;
         (last >= self.from).then_some(last)
     }
-
-    /// Period in steps.
-    pub fn period(&self) -> u64 {
-        self.period
-    }
 }
 
 /// What the operations share: the biofilm, and what happened at this step.

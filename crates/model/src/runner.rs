@@ -1,5 +1,6 @@
-//! A whole run: equilibration, production with crosslink kinetics, output files, checkpoints
-//! and resume.
+//! A whole run: equilibration and production (the crosslink kinetics running throughout, on
+//! the schedule of [`CrosslinkUpdater`]), output files, checkpoints and resume, as one
+//! configuration of the [`RunLoop`]; and the steady state and summary of a finished run.
 //!
 //! The output directory holds `config.toml`, `version.json`, `timeseries.csv`, `events.csv`,
 //! `trajectory.gsd`, `checkpoint.json` and, once finished, `summary.json`. A checkpoint records

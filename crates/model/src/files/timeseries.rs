@@ -1,13 +1,12 @@
-//! `timeseries.csv`: one row per sample of a run (every `run.thermo_every`), with the
-//! observables of [`crate::biofilm::Observables`].
+//! `timeseries.csv`: one row per sample of a run (every `run.thermo_every`); a [`Row`] is what
+//! the model calls its observables ([`crate::biofilm::Observables`]).
 //!
 //! The writer formats one row to a line ([`line`]) so that the runner writes it into the file it
 //! owns (and measures at checkpoints) with no buffer in between; [`HEADER`] is the first line.
 //! Times have four decimals, other reals six, counts none.
 
-use crate::biofilm::Observables;
 use biofilm_analysis::table::{CsvError, Table};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The header line of `timeseries.csv` (without its newline).
@@ -15,7 +14,7 @@ pub const HEADER: &str =
     "step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,anchored_bacteria";
 
 /// One sample, its fields named as the columns.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     /// Step.
     pub step: u64,
@@ -43,26 +42,6 @@ pub struct Row {
     pub rg: f64,
     /// Bacteria with at least one crosslink.
     pub anchored_bacteria: usize,
-}
-
-impl From<&Observables> for Row {
-    fn from(o: &Observables) -> Self {
-        Row {
-            step: o.step,
-            time: o.time,
-            temperature: o.temperature,
-            pressure: o.pressure,
-            e_pair: o.e_pair,
-            e_backbone: o.e_backbone,
-            e_crosslink: o.e_crosslink,
-            n_pp: o.n_pp,
-            n_pb: o.n_pb,
-            x: o.x,
-            y: o.y,
-            rg: o.rg,
-            anchored_bacteria: o.anchored_bacteria,
-        }
-    }
 }
 
 /// One row as its line of the file (without the newline).
@@ -120,8 +99,8 @@ step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,an
     }
 
     #[test]
-    fn observables_are_written_in_the_file_format() {
-        let o = Observables {
+    fn a_row_is_written_in_the_file_format() {
+        let o = Row {
             step: 7,
             time: 0.07,
             temperature: 1.0 / 3.0,
@@ -136,10 +115,7 @@ step,time,temperature,pressure,e_pair,e_backbone,e_crosslink,n_pp,n_pb,x,y,rg,an
             rg: 1.0,
             anchored_bacteria: 1,
         };
-        assert_eq!(
-            line(&Row::from(&o)),
-            "7,0.0700,0.333333,2.000000,-1.500000,0.250000,0.000000,3,1,0.750000,0.250000,1.000000,1"
-        );
+        assert_eq!(line(&o), "7,0.0700,0.333333,2.000000,-1.500000,0.250000,0.000000,3,1,0.750000,0.250000,1.000000,1");
     }
 
     #[test]
