@@ -32,22 +32,6 @@ pub enum TableError {
         /// The values.
         values: String,
     },
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The table file.
-        path: String,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// The file has no header line or no data rows.
-    #[error("{path}: no {what}")]
-    Empty {
-        /// The table file.
-        path: String,
-        /// "header line" or "data rows".
-        what: &'static str,
-    },
     /// A required column is absent under every accepted name.
     #[error("{path}: missing column `{column}`{}", alias.map(|a| format!(" (or `{a}`)")).unwrap_or_default())]
     MissingColumn {
@@ -57,18 +41,6 @@ pub enum TableError {
         column: &'static str,
         /// The alias also accepted, if any.
         alias: Option<&'static str>,
-    },
-    /// A row has a different number of fields from the header.
-    #[error("{path}, line {line}: {found} fields, the header has {expected}")]
-    RowLength {
-        /// The table file.
-        path: String,
-        /// Line number (from 1).
-        line: usize,
-        /// Fields in the header.
-        expected: usize,
-        /// Fields in the row.
-        found: usize,
     },
     /// A field is not a finite number.
     #[error("{path}, line {line}, column `{column}`: `{value}` is not a finite number")]
@@ -136,9 +108,9 @@ pub enum TableError {
         /// The first row's value.
         first: f64,
     },
-    /// The text is not a table (see [`CsvError`]).
+    /// The file cannot be read or is not a table (see [`CsvError`]).
     #[error(transparent)]
-    Csv(CsvError),
+    Csv(#[from] CsvError),
     /// Too few distinct points with r > 0 for the fit.
     #[error("{path}: {found} distinct points with r > 0; a fit of {params} parameters needs at least {needed}")]
     TooFewPoints {
@@ -221,14 +193,17 @@ const FIXED_COLUMNS: [&str; 4] = ["k_cl", "scheme", "tau_g", "e_a"];
 impl FitInput {
     /// Reads and checks `path` (see the module documentation).
     pub fn read(path: &Path) -> Result<FitInput, TableError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TableError::Io { path: name.clone(), source })?;
-        FitInput::parse(&name, &text)
+        Self::from_table(Table::read(path)?)
     }
 
     /// Parses table `text`; `path` names it in errors.
     pub fn parse(path: &str, text: &str) -> Result<FitInput, TableError> {
-        let table = Table::parse(path, text)?;
+        Self::from_table(Table::parse(path, text)?)
+    }
+
+    /// Checks a table read by [`Table`] and groups its rows into points.
+    fn from_table(table: Table) -> Result<FitInput, TableError> {
+        let path = table.path.as_str();
         let header = &table.header;
         let find = |column: &'static str, alias: Option<&'static str>| {
             table.find(column).or_else(|| alias.and_then(|a| table.find(a))).ok_or(TableError::MissingColumn {
@@ -312,7 +287,7 @@ impl FitInput {
             }
         }
         if groups.is_empty() {
-            return Err(TableError::Empty { path: path.into(), what: "data rows" });
+            return Err(CsvError::Empty { path: path.into(), what: "data rows" }.into());
         }
 
         for (k, &c) in fixed.iter().enumerate() {
@@ -377,20 +352,6 @@ impl FitInput {
             return Err(TableError::TooFewPoints { path: self.path.clone(), found, params, needed: params + 1 });
         }
         Ok(())
-    }
-}
-
-impl From<CsvError> for TableError {
-    /// The errors of reading any table, as the fit's input names them.
-    fn from(e: CsvError) -> Self {
-        match e {
-            CsvError::Io { path, source } => TableError::Io { path, source },
-            CsvError::Empty { path, what } => TableError::Empty { path, what },
-            CsvError::RowLength { path, line, expected, found } => {
-                TableError::RowLength { path, line, expected, found }
-            }
-            other => TableError::Csv(other),
-        }
     }
 }
 

@@ -187,18 +187,6 @@ impl Series {
     pub fn total(&self) -> Vec<f64> {
         (0..self.time.len()).map(|k| self.parts.iter().map(|p| p[k]).sum()).collect()
     }
-
-    /// The series as CSV (time, strain, total, each part, N_pp, N_pb): see
-    /// [`crate::files::rheology::series_csv`].
-    pub fn to_csv(&self) -> String {
-        rheology::series_csv(self)
-    }
-
-    /// Reads back what [`Series::to_csv`] wrote (every f64 round-trips): see
-    /// [`crate::files::rheology::parse_series`].
-    pub fn from_csv(text: &str) -> Result<Self> {
-        Ok(rheology::parse_series("stress series", text)?)
-    }
 }
 
 /// One replica's measurement: from a freshly built system (seed
@@ -312,8 +300,8 @@ fn sheared_series(
     };
     finished_or_run(
         done,
-        Series::from_csv,
-        |series| Ok(series.to_csv()),
+        |text| Ok(rheology::parse_series("stress series", text)?),
+        |series| Ok(rheology::series_csv(series)),
         |ckpt| measure(config, &unit, fresh, sample, ckpt, budget),
     )
 }
