@@ -163,14 +163,9 @@ impl Biofilm {
 
     /// Number of (p–p, p–b) crosslinks.
     pub fn counts(&self) -> (usize, usize) {
-        let (mut pp, mut pb) = (0, 0);
-        for l in self.links() {
-            match l.channel {
-                Channel::PolymerPolymer => pp += 1,
-                Channel::PolymerBacterium => pb += 1,
-            }
-        }
-        (pp, pb)
+        let bonds = self.sim.system.bonds.list();
+        let of = |kind| bonds.iter().filter(|b| b.kind == kind).count();
+        (of(bond_types::CROSSLINK_PP), of(bond_types::CROSSLINK_PB))
     }
 
     /// Mean radius of gyration of the chains, from unwrapped positions.
@@ -195,7 +190,7 @@ impl Biofilm {
         let (n_pp, n_pb) = self.counts();
         let total = (n_pp + n_pb) as f64;
         let mut anchored = std::collections::BTreeSet::new();
-        for l in self.links() {
+        for l in self.sim.system.bonds.list().iter().filter(|b| b.kind == bond_types::CROSSLINK_PB) {
             for t in [l.a, l.b] {
                 if let Role::Sticky(body) = self.roles[t as usize] {
                     anchored.insert(body);

@@ -76,15 +76,14 @@ struct LogFile {
 }
 
 impl LogFile {
-    /// Creates `path` with its `header` line.
-    fn create(path: &Path, header: &str) -> Result<Self> {
-        let mut file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        writeln!(file, "{header}")?;
-        Ok(Self { file })
-    }
-
-    /// Reopens `path` cut back to the length `saved` holds (what [`Self::save`] returned).
-    fn resume(path: &Path, saved: &serde_json::Value) -> Result<Self> {
+    /// Creates `path` with its `header` line, or, with the value a checkpoint `saved` (what
+    /// [`Self::save`] returned), reopens it cut back to the length it had then.
+    fn open(path: &Path, header: &str, saved: Option<&serde_json::Value>) -> Result<Self> {
+        let Some(saved) = saved else {
+            let mut file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            writeln!(file, "{header}")?;
+            return Ok(Self { file });
+        };
         let len = saved.as_u64().with_context(|| format!("the checkpoint holds no length for {}", path.display()))?;
         let mut file = OpenOptions::new()
             .read(true)
@@ -111,14 +110,10 @@ pub struct EventsWriter {
 }
 
 impl EventsWriter {
-    /// A new `path`, written on the kinetics schedule of `config`.
-    pub fn create(path: &Path, config: &Config) -> Result<Self> {
-        Ok(Self { log: LogFile::create(path, events::HEADER)?, trigger: CrosslinkUpdater::schedule(config)? })
-    }
-
-    /// Continues `path` from a checkpoint's saved value.
-    pub fn resume(path: &Path, config: &Config, saved: &serde_json::Value) -> Result<Self> {
-        Ok(Self { log: LogFile::resume(path, saved)?, trigger: CrosslinkUpdater::schedule(config)? })
+    /// Writes `path` on the kinetics schedule of `config`: a new file, or the one a checkpoint
+    /// `saved` continued.
+    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        Ok(Self { log: LogFile::open(path, events::HEADER, saved)?, trigger: CrosslinkUpdater::schedule(config)? })
     }
 }
 
@@ -152,14 +147,9 @@ impl TimeseriesWriter {
         Ok(Trigger::periodic(config.steps("run.thermo_every", config.run.thermo_every)?).from(1))
     }
 
-    /// A new `path`.
-    pub fn create(path: &Path, config: &Config) -> Result<Self> {
-        Ok(Self { log: LogFile::create(path, timeseries::HEADER)?, trigger: Self::schedule(config)? })
-    }
-
-    /// Continues `path` from a checkpoint's saved value.
-    pub fn resume(path: &Path, config: &Config, saved: &serde_json::Value) -> Result<Self> {
-        Ok(Self { log: LogFile::resume(path, saved)?, trigger: Self::schedule(config)? })
+    /// Writes `path`: a new file, or the one a checkpoint `saved` continued.
+    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        Ok(Self { log: LogFile::open(path, timeseries::HEADER, saved)?, trigger: Self::schedule(config)? })
     }
 }
 
@@ -195,17 +185,18 @@ impl TrajectoryWriter {
         Ok(Trigger::periodic(config.steps("run.trajectory_every", config.run.trajectory_every)?))
     }
 
-    /// A new `path`.
-    pub fn create(path: &Path, config: &Config) -> Result<Self> {
-        let gsd = GsdWriter::create(path, concat!("biofilm ", env!("CARGO_PKG_VERSION")))?;
+    /// Writes `path`: a new file, or the one a checkpoint `saved` (its frame count) continued.
+    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        let gsd = match saved {
+            None => GsdWriter::create(path, concat!("biofilm ", env!("CARGO_PKG_VERSION")))?,
+            Some(saved) => {
+                let frames = saved
+                    .as_u64()
+                    .with_context(|| format!("the checkpoint holds no frame count for {}", path.display()))?;
+                GsdWriter::append_keeping(path, frames)?
+            }
+        };
         Ok(Self { gsd, trigger: Self::schedule(config)? })
-    }
-
-    /// Continues `path` from a checkpoint's saved value (its frame count).
-    pub fn resume(path: &Path, config: &Config, saved: &serde_json::Value) -> Result<Self> {
-        let frames =
-            saved.as_u64().with_context(|| format!("the checkpoint holds no frame count for {}", path.display()))?;
-        Ok(Self { gsd: GsdWriter::append_keeping(path, frames)?, trigger: Self::schedule(config)? })
     }
 }
 

@@ -205,13 +205,8 @@ pub fn run(
     let report = built.report.clone();
     progress(Report::Built(&report));
     let report_step = ProgressReporter::new(|k, o: Option<&Observables>| progress(Report::Step(k, total, o)));
-    let mut run = if resume {
-        let ck = Checkpoint::read(&ckpt_path)?;
-        RunLoop::new(ck.restore(config, built)?)
-            .with(CrosslinkUpdater::new(config)?)
-            .with(EventsWriter::resume(&events, config, &ck.operation("events"))?)
-            .with(TrajectoryWriter::resume(&trajectory, config, &ck.operation("trajectory"))?)
-            .with(TimeseriesWriter::resume(&series, config, &ck.operation("timeseries"))?)
+    let checkpoint = if resume {
+        Some(Checkpoint::read(&ckpt_path)?)
     } else {
         if out.join("summary.json").exists() || ckpt_path.exists() {
             bail!("{} already holds a run; continue it with --resume or choose another --out", out.display());
@@ -219,16 +214,24 @@ pub fn run(
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         write_atomic(&out.join("config.toml"), &config.documented_toml())?;
         write_version(out)?;
-        let mut run = RunLoop::new(RunState::new(Biofilm::new(config, built)?))
-            .with(CrosslinkUpdater::new(config)?)
-            .with(EventsWriter::create(&events, config)?)
-            .with(TrajectoryWriter::create(&trajectory, config)?)
-            .with(TimeseriesWriter::create(&series, config)?);
+        None
+    };
+    let saved = |name: &str| checkpoint.as_ref().map(|ck| ck.operation(name));
+    let state = match &checkpoint {
+        Some(ck) => ck.restore(config, built)?,
+        None => RunState::new(Biofilm::new(config, built)?),
+    };
+    let mut run = RunLoop::new(state)
+        .with(CrosslinkUpdater::new(config)?)
+        .with(EventsWriter::open(&events, config, saved("events").as_ref())?)
+        .with(TrajectoryWriter::open(&trajectory, config, saved("trajectory").as_ref())?)
+        .with(TimeseriesWriter::open(&series, config, saved("timeseries").as_ref())?);
+    if checkpoint.is_none() {
         run.begin()?;
-        run
     }
-    .with(report_step)
-    .checkpoint_to(ckpt_path, Trigger::periodic(ckpt_every).from(1).until(total.saturating_sub(1)));
+    let mut run = run
+        .with(report_step)
+        .checkpoint_to(ckpt_path, Trigger::periodic(ckpt_every).from(1).until(total.saturating_sub(1)));
     let last = stop_after.map_or(total, |s| s.min(total));
     run.run(last, &mut StepBudget::unlimited())?;
     let state = run.into_state();
