@@ -9,11 +9,17 @@ mod run;
 mod sweep;
 
 use clap::{Parser, Subcommand};
+use std::process::ExitCode;
 
 /// Mesoscale DPD simulator of bacterial biofilms with reversible crosslinks.
 #[derive(Parser)]
 #[command(name = "biofilm", version, about)]
 struct Cli {
+    /// On an error, print its full chain and where it arose (a backtrace); also set by the
+    /// environment variable BIOFILM_DEBUG=1. Without it an error is one message, whatever
+    /// RUST_BACKTRACE says.
+    #[arg(long, global = true)]
+    debug: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -39,9 +45,34 @@ enum Command {
     Rheo(rheo::RheoArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+/// Whether BIOFILM_DEBUG asks for debugging output.
+fn debug_from_env() -> bool {
+    std::env::var_os("BIOFILM_DEBUG").is_some_and(|v| !v.is_empty() && v != "0")
+}
+
+fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command {
+    let debug = cli.debug || debug_from_env();
+    if debug {
+        // SAFETY: set before any other thread exists (rayon's pool starts later, in the command).
+        unsafe { std::env::set_var("RUST_LIB_BACKTRACE", "1") };
+    }
+    match dispatch(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if debug => {
+            eprintln!("error: {e:?}");
+            ExitCode::FAILURE
+        }
+        Err(e) => {
+            // The message and its causes on one line; never the backtrace RUST_BACKTRACE made.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Bench(args) => bench::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Config(args) => run::config(&args),

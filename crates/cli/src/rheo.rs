@@ -69,6 +69,9 @@ pub struct RheoArgs {
     /// measurement from its finished replicas and checkpoints (`run.checkpoint_every`).
     #[arg(long, default_value = "biofilm-rheo")]
     out: PathBuf,
+    /// Build and run even if the estimated memory exceeds what this machine has available.
+    #[arg(long)]
+    no_memory_check: bool,
 }
 
 /// Runs the measurement and prints its summary as JSON.
@@ -80,6 +83,9 @@ pub fn run(args: &RheoArgs) -> Result<()> {
         }
         None => Config::preset(&args.preset)?,
     };
+    if !args.no_memory_check {
+        biofilm_model::memory::check(&config, 1)?;
+    }
     let mut p = match &args.protocol {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;

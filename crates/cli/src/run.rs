@@ -37,6 +37,9 @@ pub struct RunArgs {
     /// Hide the progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Build and run even if the estimated memory exceeds what this machine has available.
+    #[arg(long)]
+    no_memory_check: bool,
 }
 
 /// Prints the documented configuration.
@@ -67,11 +70,21 @@ pub fn run(args: &RunArgs) -> Result<()> {
             (config, args.out.clone(), false)
         }
     };
+    if !args.no_memory_check {
+        biofilm_model::memory::check(&config, 1)?;
+    }
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
-    bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?);
+    let steps = ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?;
+    bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solvent beads placed")?);
     let mut progress = |report: runner::Report| match report {
-        runner::Report::Built(r) => eprintln!(
-            "built {} beads: {} solvent, {} polymer, {} shell ({} sticky); bacteria fill {:.1} % of the box, density outside {:.3}",
+        runner::Report::Building(placed, all) => {
+            bar.set_length(all as u64);
+            bar.set_position(placed as u64);
+        }
+        runner::Report::Built(r) => {
+            bar.set_style(steps.clone());
+            bar.suspend(|| eprintln!(
+                "built {} beads: {} solvent, {} polymer, {} shell ({} sticky); bacteria fill {:.1} % of the box, density outside {:.3}",
             r.n_beads,
             r.n_solvent,
             r.n_polymer,
@@ -79,7 +92,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
             r.n_sticky,
             100.0 * r.bacteria_volume_fraction,
             r.density_outside
-        ),
+            ))
+        }
         runner::Report::Step(k, total, o) => {
             bar.set_length(total);
             bar.set_position(k);

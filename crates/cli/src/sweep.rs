@@ -37,6 +37,9 @@ pub struct SweepArgs {
     /// Hide the progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Start even if the runs side by side need more memory than this machine has available.
+    #[arg(long)]
+    no_memory_check: bool,
     /// Stop every run after this many steps, as if killed (for testing resume).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
@@ -87,7 +90,13 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         println!("wrote {} ({} array tasks); submit it with sbatch", path.display(), s.n_points());
         return Ok(());
     }
-    let opts = RunOptions { only_point: args.point, jobs: args.jobs, stop_after: args.stop_after, subset: None };
+    let opts = RunOptions {
+        only_point: args.point,
+        jobs: args.jobs,
+        stop_after: args.stop_after,
+        subset: None,
+        skip_memory_check: args.no_memory_check,
+    };
     run_with_bar(&s, &args.out, &opts, args.quiet)?;
     match args.point {
         Some(p) => println!("point {p} done; gather with `biofilm sweep --collect {}`", args.out.display()),

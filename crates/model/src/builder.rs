@@ -160,8 +160,49 @@ fn rotation_to(a: [f64; 3]) -> [[f64; 3]; 3] {
     m
 }
 
+/// How many beads of each kind the system of a [`Config`] has: known before it is built (the
+/// builder places exactly these or fails), so that its size can be checked first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeadCounts {
+    /// Shell beads of all bacteria.
+    pub shell: usize,
+    /// Polymer beads of all chains.
+    pub polymer: usize,
+    /// Solvent beads: density ρ in the volume outside the bacteria, less the polymer beads.
+    pub solvent: usize,
+    /// Volume the bacteria exclude from the solvent: radius R plus [`SHELL_LAYER`] (rc³).
+    pub bacteria_volume: f64,
+}
+
+impl BeadCounts {
+    /// The counts of `config`'s system.
+    pub fn of(config: &Config) -> Self {
+        let (b, p) = (&config.bacteria, &config.polymers);
+        let rad = b.radius + SHELL_LAYER;
+        let bacteria_volume = b.count as f64 * (PI * rad * rad * b.length + 4.0 / 3.0 * PI * rad.powi(3));
+        let v_out = config.bx.length.powi(3) - bacteria_volume;
+        let polymer = p.chains * p.length;
+        let solvent = ((config.bx.density * v_out).round() as usize).saturating_sub(polymer);
+        Self { shell: b.count * b.beads, polymer, solvent, bacteria_volume }
+    }
+
+    /// All beads.
+    pub fn total(&self) -> usize {
+        self.shell + self.polymer + self.solvent
+    }
+}
+
+/// Solvent beads placed between two calls of a build's progress callback.
+const SOLVENT_PROGRESS_EVERY: usize = 1 << 20;
+
 /// Builds the system of `config`.
 pub fn build(config: &Config) -> Result<Built, BuildError> {
+    build_reporting(config, &mut |_, _| {})
+}
+
+/// Builds the system of `config`, telling `progress(placed, total)` how the solvent fill (the
+/// long part of building a large system) goes.
+pub fn build_reporting(config: &Config, progress: &mut dyn FnMut(usize, usize)) -> Result<Built, BuildError> {
     let bx = PeriodicBox::cubic(config.bx.length, 2.0)?;
     let l = config.bx.length;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(crate::rng_streams::build(config.run.seed));
@@ -269,11 +310,8 @@ pub fn build(config: &Config) -> Result<Built, BuildError> {
     // Solvent at density ρ in the volume outside the bacteria (the polymer beads count
     // towards ρ); none inside a shell, nor in the shell's own layer (within SHELL_LAYER of
     // its surface), from where the overlap with the shell beads would push beads inside.
-    let rad = b.radius + SHELL_LAYER;
-    let v_in = PI * rad * rad * b.length + 4.0 / 3.0 * PI * rad.powi(3);
-    let v_out = bx.volume() - bacteria.len() as f64 * v_in;
-    let n_polymer = p.chains * p.length;
-    let n_solvent = ((config.bx.density * v_out).round() as usize).saturating_sub(n_polymer);
+    let counts = BeadCounts::of(config);
+    let n_solvent = counts.solvent;
     let mut placed = 0;
     while placed < n_solvent {
         let r = [rng.random::<f64>() * l, rng.random::<f64>() * l, rng.random::<f64>() * l];
@@ -281,18 +319,21 @@ pub fn build(config: &Config) -> Result<Built, BuildError> {
             sys.add_particle(r, types::SOLVENT)?;
             roles.push(Role::Inert);
             placed += 1;
+            if placed % SOLVENT_PROGRESS_EVERY == 0 {
+                progress(placed, n_solvent);
+            }
         }
     }
+    progress(n_solvent, n_solvent);
     sys.thermalize(1.0, config.run.seed);
-    let n_shell = bacteria.len() * b.beads;
     let report = BuildReport {
         n_beads: sys.particles.len(),
         n_solvent,
-        n_polymer,
-        n_shell,
+        n_polymer: counts.polymer,
+        n_shell: counts.shell,
         n_sticky: bacteria.len() * n_sticky_each,
-        bacteria_volume_fraction: bacteria.len() as f64 * v_in / bx.volume(),
-        density_outside: (n_solvent + n_polymer) as f64 / v_out,
+        bacteria_volume_fraction: counts.bacteria_volume / bx.volume(),
+        density_outside: (n_solvent + counts.polymer) as f64 / (bx.volume() - counts.bacteria_volume),
     };
     Ok(Built { system: sys, dpd, roles, bacteria, report })
 }

@@ -11,15 +11,17 @@
 //!
 //! A checkpoint holds the simulation's exact state ([`Snapshot`]), the loop's counters and what
 //! each operation saved ([`Operation::save`], e.g. the length of its output file), keyed by the
-//! operation's name; a resumed loop is assembled from it and continues bit for bit.
+//! operation's name; a resumed loop is assembled from it and continues bit for bit. The file
+//! carries a CRC-32 of the checkpoint's bytes, and a file that does not match it is refused.
 
 use crate::biofilm::{Biofilm, Observables};
 use crate::builder::Built;
 use crate::config::Config;
 use crate::kinetics::Event;
 use crate::snapshot::Snapshot;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -175,11 +177,60 @@ pub struct Checkpoint {
     pub operations: BTreeMap<String, serde_json::Value>,
 }
 
+/// The name and version of the checkpoint file's layout.
+const CHECKPOINT_FORMAT: &str = "biofilm-checkpoint-1";
+
+/// The checkpoint file as read: the checkpoint's JSON, verbatim, and the CRC-32 (IEEE, as zlib
+/// and gzip compute it) of exactly those bytes, in hex ([`Checkpoint::write`] writes it).
+#[derive(Deserialize)]
+struct Sealed<'a> {
+    format: String,
+    crc32: String,
+    #[serde(borrow)]
+    checkpoint: &'a RawValue,
+}
+
 impl Checkpoint {
-    /// Reads a checkpoint file.
+    /// Reads a checkpoint file, refusing one whose checksum does not match its contents (cut
+    /// short by a full disk, altered by hand, damaged in a copy).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+        let sealed: Sealed = serde_json::from_str(&text).with_context(|| {
+            format!("{} is not a complete biofilm checkpoint (truncated, or not one)", path.display())
+        })?;
+        if sealed.format != CHECKPOINT_FORMAT {
+            bail!(
+                "{}: checkpoint format {:?}, this version reads {CHECKPOINT_FORMAT:?}",
+                path.display(),
+                sealed.format
+            );
+        }
+        let computed = format!("{:08x}", crc32fast::hash(sealed.checkpoint.get().as_bytes()));
+        if computed != sealed.crc32 {
+            bail!(
+                "{} is corrupt: its checksum is {} but its contents give {computed}; \
+                 resume from a copy or start the run again",
+                path.display(),
+                sealed.crc32
+            );
+        }
+        serde_json::from_str(sealed.checkpoint.get()).with_context(|| format!("parsing {}", path.display()))
+    }
+
+    /// Writes the checkpoint to `path` atomically, with its checksum. The JSON is made once, in
+    /// place after the header, and the checksum patched into the header: a checkpoint of a large
+    /// system costs one copy of its text, not three.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        const PLACEHOLDER: &str = "00000000";
+        let head = format!("{{\"format\":\"{CHECKPOINT_FORMAT}\",\"crc32\":\"{PLACEHOLDER}\",\"checkpoint\":");
+        let crc_at = head.len() - PLACEHOLDER.len() - "\",\"checkpoint\":".len();
+        let mut bytes = head.into_bytes();
+        let payload = bytes.len();
+        serde_json::to_writer(&mut bytes, self)?;
+        let crc32 = format!("{:08x}", crc32fast::hash(&bytes[payload..]));
+        bytes[crc_at..crc_at + PLACEHOLDER.len()].copy_from_slice(crc32.as_bytes());
+        bytes.push(b'}');
+        crate::runner::write_atomic(path, &String::from_utf8(bytes)?)
     }
 
     /// The saved state of operation `name` (null when it saved none).
@@ -279,7 +330,7 @@ impl<'a> RunLoop<'a> {
             wall_s: self.state.wall_s(),
             operations,
         };
-        crate::runner::write_atomic(path, &serde_json::to_string(&ck)?)
+        ck.write(path)
     }
 
     /// Gives back the state (e.g. to summarise a finished run).

@@ -23,10 +23,24 @@ use serde::Serialize;
 use std::fs;
 use std::path::Path;
 
-/// Writes `text` to `path` atomically (temporary file, then rename).
+/// Writes `text` to `path` atomically: to a temporary file beside it, flushed to the disk, then
+/// renamed over `path`. A kill at any moment leaves either the old file or the new one; a
+/// failed write (a full disk) removes the temporary file and leaves the old one.
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension("tmp");
-    fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    let written = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        if crate::fault::abort_in_this_write() {
+            std::io::Write::write_all(&mut f, &text.as_bytes()[..text.len() / 2])?;
+            std::process::abort();
+        }
+        std::io::Write::write_all(&mut f, text.as_bytes())?;
+        f.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("writing {}", path.display()));
+    }
     fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())
 }
@@ -173,6 +187,8 @@ pub struct Summary {
 
 /// What a run tells its caller while it goes.
 pub enum Report<'a> {
+    /// Building: solvent beads placed so far and in all.
+    Building(usize, usize),
     /// The system was built (or rebuilt for a resume): its counts.
     Built(&'a BuildReport),
     /// Steps done, steps in total, and the sample of this step if one was taken.
@@ -201,7 +217,7 @@ pub fn run(
     let ckpt_every = config.steps("run.checkpoint_every", config.run.checkpoint_every)?.max(1);
     let [series, events, trajectory] = [out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")];
     let ckpt_path = out.join("checkpoint.json");
-    let built = builder::build(config)?;
+    let built = builder::build_reporting(config, &mut |placed, all| progress(Report::Building(placed, all)))?;
     let report = built.report.clone();
     progress(Report::Built(&report));
     let report_step = ProgressReporter::new(|k, o: Option<&Observables>| progress(Report::Step(k, total, o)));

@@ -361,6 +361,9 @@ pub struct RunOptions {
     pub jobs: usize,
     /// Stop every run after this many steps, as a kill would (testing).
     pub stop_after: Option<u64>,
+    /// Start even if the runs side by side need more memory than the machine has available
+    /// (see [`crate::memory`]).
+    pub skip_memory_check: bool,
 }
 
 fn total_steps(c: &Config) -> Result<u64> {
@@ -422,10 +425,17 @@ pub fn run(sweep: &Sweep, out: &Path, opts: &RunOptions, report: &(dyn Fn(SweepE
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         (cores / sweep.threads_per_run).max(1)
     };
+    let side_by_side = workers.min(pending.len());
+    if !opts.skip_memory_check
+        && let Some(largest) = pending.iter().max_by_key(|j| crate::memory::Footprint::of(&j.config).beads)
+    {
+        crate::memory::check(&largest.config, side_by_side)
+            .with_context(|| format!("sweep point {} (its largest system)", largest.point))?;
+    }
     let next = AtomicUsize::new(0);
     let failures = Mutex::new(Vec::new());
     std::thread::scope(|s| {
-        for _ in 0..workers.min(pending.len()) {
+        for _ in 0..side_by_side {
             s.spawn(|| {
                 while let Some(job) = pending.get(next.fetch_add(1, Ordering::Relaxed)) {
                     match run_job(job, sweep.rheo.as_ref(), opts.stop_after, report) {

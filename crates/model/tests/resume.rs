@@ -49,6 +49,7 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     let full = runner::run(&c, &a, false, None, &mut quiet).unwrap().expect("finished");
     // Killed 3.37 τ0 after the checkpoint at t = 8 τ0: output beyond the checkpoint exists.
     assert!(runner::run(&c, &b, false, Some(1137), &mut quiet).unwrap().is_none());
+    refuses_a_damaged_checkpoint(&c, &b);
     let resumed = runner::run(&c, &b, true, None, &mut quiet).unwrap().expect("finished");
     for f in ["timeseries.csv", "events.csv"] {
         assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f} differs");
@@ -59,6 +60,27 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     // A finished directory is not overwritten by a new run.
     assert!(runner::run(&c, &a, false, None, &mut quiet).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A checkpoint altered in one digit, or cut short, is refused with a message naming the file;
+/// the intact one is left as it was.
+fn refuses_a_damaged_checkpoint(c: &Config, dir: &Path) {
+    let path = dir.join("checkpoint.json");
+    let intact = std::fs::read_to_string(&path).unwrap();
+    // A digit of the velocity of a particle deep inside the state, changed.
+    let (at, _) = intact.match_indices("\"vel\":[").nth(500).expect("particle velocities");
+    let at = at + intact[at..].find(|ch: char| ch.is_ascii_digit()).unwrap();
+    let digit = intact.as_bytes()[at];
+    let mut altered = intact.clone().into_bytes();
+    altered[at] = if digit == b'9' { b'8' } else { digit + 1 };
+    for (damaged, says) in [(altered, "is corrupt"), (intact.as_bytes()[..intact.len() / 2].to_vec(), "not a complete")]
+    {
+        std::fs::write(&path, damaged).unwrap();
+        let e = runner::run(c, dir, true, None, &mut |_| {}).expect_err("a damaged checkpoint was accepted");
+        let text = format!("{e:#}");
+        assert!(text.contains(says) && text.contains("checkpoint.json"), "{text}");
+    }
+    std::fs::write(&path, intact).unwrap();
 }
 
 /// The one kinetics schedule as a run applies it: windows at every multiple of τ_G from the

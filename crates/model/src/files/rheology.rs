@@ -47,8 +47,9 @@ pub fn parse_series(path: &str, text: &str) -> Result<Series, CsvError> {
 }
 
 fn estimates(row: &mut String, e: &[Estimate]) {
+    // A part that is zero prints as 0, not -0 (adding +0.0 maps −0.0 to +0.0 and nothing else).
     for x in e {
-        let _ = write!(row, ",{},{}", x.value, x.err);
+        let _ = write!(row, ",{},{}", x.value + 0.0, x.err + 0.0);
     }
 }
 
@@ -135,6 +136,14 @@ mod tests {
             parts: (0..n).map(|j| (0..5).map(|k| v(k, j)).collect()).collect(),
             crosslinks: (0..5).map(|k| (k, 2 * k + 1)).collect(),
         }
+    }
+
+    #[test]
+    fn derived_tables_print_no_negative_zero() {
+        let zero = Estimate { value: -0.0, err: -0.0 };
+        let parts = part_names().iter().map(|n| (n.to_string(), zero)).collect();
+        let csv = viscosity_csv(&[SteadyPoint { rate: 0.1, viscosity: Estimate { value: 2.5, err: 0.1 }, parts }]);
+        assert!(!csv.contains("-0") && csv.lines().nth(1).unwrap().ends_with(",0,0"), "{csv}");
     }
 
     #[test]

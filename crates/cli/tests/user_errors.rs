@@ -1,0 +1,43 @@
+//! A user's mistake ends in one message and exit status 1: a misspelt key under
+//! `RUST_BACKTRACE=1` prints no stack trace (`--debug` does), and a system too large for the
+//! machine is refused at once, before anything is built, naming the memory it would need.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn config(name: &str, text: &str) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("biofilm-user-errors-{name}-{}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn biofilm(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_biofilm")).args(args).env("RUST_BACKTRACE", "1").output().unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn a_typo_is_one_message_without_a_backtrace_unless_debugging() {
+    let path = config("typo", "[box]\nlenght = 12.0\n");
+    let out_dir = std::env::temp_dir().join(format!("biofilm-user-errors-out-{}", std::process::id()));
+    let (ok, stderr) = biofilm(&["run", path.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(stderr.starts_with("error: ") && stderr.contains("unknown field `lenght`"), "{stderr}");
+    assert!(!stderr.contains("backtrace") && !stderr.contains("Caused by"), "{stderr}");
+    let (ok, debug) = biofilm(&["--debug", "run", path.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    assert!(!ok && debug.contains("Caused by") && debug.contains("backtrace"), "{debug}");
+    assert!(!out_dir.exists(), "a refused config left an output directory");
+}
+
+#[test]
+fn a_box_of_400_is_refused_within_seconds_naming_the_memory() {
+    let path = config("big", "[box]\nlength = 400.0\n");
+    let start = Instant::now();
+    let (ok, stderr) = biofilm(&["run", path.to_str().unwrap(), "--out", "/nonexistent/never-made"]);
+    assert!(start.elapsed() < Duration::from_secs(10), "took {:?}", start.elapsed());
+    assert!(!ok, "a box of 400 started");
+    assert!(
+        stderr.contains("GB of memory") && stderr.contains("192000151 beads") && stderr.contains("available"),
+        "{stderr}"
+    );
+}
