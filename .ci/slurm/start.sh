@@ -62,6 +62,11 @@ case "$hw" in *CPUs=*RealMemory=*) ;; *) fail "unexpected \`slurmd -C\` output: 
 conf=/etc/slurm/slurm.conf
 mkdir -p /etc/slurm
 new="$(sed -e "s/@NODE@/$node/g" -e "s/@NODE_HW@/$hw/" "$here/slurm.conf.in")"
+if [ -f "$conf" ] && ! grep -q '^ClusterName=biofilm-ci$' "$conf" && [ "${SLURM_START_FORCE:-0}" != 1 ]; then
+    echo "start.sh: $conf is not ours (no ClusterName=biofilm-ci); not overwriting it" \
+        "(SLURM_START_FORCE=1 to replace it)" >&2
+    exit 1
+fi
 changed=0
 if [ ! -f "$conf" ] || [ "$(cat "$conf")" != "$new" ]; then
     printf '%s\n' "$new" >"$conf"
