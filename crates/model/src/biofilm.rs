@@ -2,9 +2,10 @@
 //! every τ_G, and the model's observables. The crosslinks are the engine's bonds of types
 //! `crosslink_pp` and `crosslink_pb`: nothing else records who is bound to whom.
 
-use crate::builder::{Built, Role, bond_types};
+use crate::builder::{self, Built, Role, bond_types};
 use crate::config::Config;
 use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, Link};
+use crate::rng_streams;
 use biofilm_engine::{EngineError, Settings, Simulation, SimulationState};
 
 /// The model's observables at one moment: one row of `timeseries.csv`.
@@ -35,9 +36,22 @@ pub struct Biofilm {
 }
 
 impl Biofilm {
-    /// Starts the simulation of a built system.
+    /// Starts the simulation of a built system, after letting it settle for `run.settle` with
+    /// hardened shells (see [`crate::config::Run::settle`]): the settled positions and
+    /// velocities are the state at step 0.
     pub fn new(config: &Config, built: Built) -> Result<Self, EngineError> {
-        let sim = Simulation::new(built.system, built.dpd, engine_settings(config))?;
+        let settings = engine_settings(config);
+        let settle_steps = (config.run.settle / config.run.dt).round() as u64;
+        let system = if settle_steps > 0 {
+            let hardened = builder::pair_force(config, Some(config.run.settle_repulsion))?;
+            let settle = Settings { seed: rng_streams::settle(config.run.seed), ..settings.clone() };
+            let mut sim = Simulation::new(built.system, hardened, settle)?;
+            sim.run(settle_steps)?;
+            sim.into_parts().0
+        } else {
+            built.system
+        };
+        let sim = Simulation::new(system, built.dpd, settings)?;
         Ok(Self::with_simulation(config, built.roles, sim))
     }
 

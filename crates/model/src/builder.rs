@@ -160,6 +160,23 @@ fn rotation_to(a: [f64; 3]) -> [[f64; 3]; 3] {
     m
 }
 
+/// The DPD pair force of `config`'s four bead types; with `shell_repulsion`, the repulsion
+/// between the shells and the solvent and polymer beads replaced by it (the settling of
+/// [`crate::biofilm::Biofilm::new`]).
+pub fn pair_force(config: &Config, shell_repulsion: Option<f64>) -> Result<DpdForce, EngineError> {
+    let i = &config.interactions;
+    let mut dpd = DpdForce::new(4, 1.0, 1.0)?;
+    let species = |t: usize| [0, 1, 2, 2][t];
+    let (a_sb, a_pb) = shell_repulsion.map_or((i.a_sb, i.a_pb), |a| (a, a));
+    let a = [[i.a_ss, i.a_sp, a_sb], [i.a_sp, i.a_pp, a_pb], [a_sb, a_pb, i.a_bb]];
+    for p in 0..4 {
+        for q in p..4 {
+            dpd.set_pair(p, q, a[species(p)][species(q)], i.gamma)?;
+        }
+    }
+    Ok(dpd)
+}
+
 /// How many beads of each kind the system of a [`Config`] has: known before it is built (the
 /// builder places exactly these or fails), so that its size can be checked first.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -208,15 +225,7 @@ pub fn build_reporting(config: &Config, progress: &mut dyn FnMut(usize, usize)) 
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(crate::rng_streams::build(config.run.seed));
     let names = ["S", "P", "B", "BS"];
     let mut sys = System::new(bx, names.iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect())?;
-    let i = &config.interactions;
-    let mut dpd = DpdForce::new(4, 1.0, 1.0)?;
-    let species = |t: usize| [0, 1, 2, 2][t];
-    let a = [[i.a_ss, i.a_sp, i.a_sb], [i.a_sp, i.a_pp, i.a_pb], [i.a_sb, i.a_pb, i.a_bb]];
-    for p in 0..4 {
-        for q in p..4 {
-            dpd.set_pair(p, q, a[species(p)][species(q)], i.gamma)?;
-        }
-    }
+    let dpd = pair_force(config, None)?;
     let x = &config.crosslinks;
     sys.bonds.add_type(bond_types::NAMES[0], config.polymers.bond_k, config.polymers.bond_l0)?;
     sys.bonds.add_type(bond_types::NAMES[1], x.k, x.l0)?;

@@ -138,6 +138,14 @@ pub struct Crosslinks {
 pub struct Run {
     /// Time step dt (τ0).
     pub dt: f64,
+    /// Settling before a fresh run (τ0): the fluid and chains relax around the bacteria with the
+    /// shell repulsion raised to `settle_repulsion`, so that the rush into the solvent-free layer
+    /// the builder leaves around each shell pushes no bead through it; then the clock starts at
+    /// 0. 0 skips it. Ours, not the paper's: without it a solvent bead entered a shell within the
+    /// first τ0 in 3 of 8 seeds of the default biofilm, and none in 8 with it.
+    pub settle: f64,
+    /// Repulsion A between the shells and the solvent and polymer beads while settling.
+    pub settle_repulsion: f64,
     /// Verlet skin (rc); a performance setting, results do not depend on it.
     pub skin: f64,
     /// Equilibration (τ0): the crosslink kinetics already runs; plateau values are taken from
@@ -234,6 +242,8 @@ impl Default for Run {
     fn default() -> Self {
         Self {
             dt: 0.01,
+            settle: 1.0,
+            settle_repulsion: 75.0,
             skin: 0.3,
             equilibration: 20.0,
             // Long enough that the second half of production is a plateau for both channels
@@ -396,6 +406,8 @@ impl Config {
         positive("crosslinks.attempt_frequency", x.attempt_frequency)?;
         let r = &self.run;
         positive("run.dt", r.dt)?;
+        non_negative("run.settle", r.settle)?;
+        positive("run.settle_repulsion", r.settle_repulsion)?;
         positive("run.skin", r.skin)?;
         non_negative("run.equilibration", r.equilibration)?;
         non_negative("run.production", r.production)?;
@@ -406,6 +418,7 @@ impl Config {
             return Err(invalid("run.threads", 0, "at least 1"));
         }
         self.steps("crosslinks.tau_g", x.tau_g)?;
+        self.steps("run.settle", r.settle)?;
         self.steps("run.equilibration", r.equilibration)?;
         self.steps("run.production", r.production)?;
         self.steps("run.thermo_every", r.thermo_every)?;
@@ -550,6 +563,16 @@ impl Config {
                 "Integration, run lengths and output.",
                 vec![
                     ("dt", self.run.dt.into(), "time step (τ0)"),
+                    (
+                        "settle",
+                        self.run.settle.into(),
+                        "before a fresh run (τ0, 0 = none; ours): the fluid settles around the shells with their repulsion at settle_repulsion, so no bead is pushed inside; the clock then starts at 0",
+                    ),
+                    (
+                        "settle_repulsion",
+                        self.run.settle_repulsion.into(),
+                        "repulsion A shell–solvent and shell–polymer while settling (kBT/rc)",
+                    ),
                     ("skin", self.run.skin.into(), "Verlet skin (rc); performance only"),
                     (
                         "equilibration",

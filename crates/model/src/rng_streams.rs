@@ -9,6 +9,14 @@ const BUILD: u64 = 0x0062_7569_6c64_6572;
 /// Salt of the crosslink kinetics ("kinetics"); each window also mixes in its index.
 const KINETICS: u64 = 0x6b69_6e65_7469_6373;
 
+/// Salt of the pair noise while settling ("settle"), so that the run proper does not replay it.
+const SETTLE: u64 = 0x0000_7365_7474_6c65;
+
+/// Seed of the pair noise of the settling before a fresh run of `seed`.
+pub fn settle(seed: u64) -> u64 {
+    seed ^ SETTLE
+}
+
 /// Seed of the builder's generator for `seed`.
 pub fn build(seed: u64) -> u64 {
     seed ^ BUILD

@@ -1,5 +1,9 @@
 //! Helpers shared by the model's integration tests.
+#![allow(dead_code)] // each test binary uses a part of these helpers
 
+use biofilm_engine::rigid::rotation_matrix;
+use biofilm_model::biofilm::Biofilm;
+use biofilm_model::builder::{Role, bond_types, types};
 use std::path::PathBuf;
 
 /// An empty scratch path `biofilm-{name}-{pid}` in the temporary directory (anything an
@@ -8,4 +12,98 @@ pub fn fresh(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("biofilm-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
+}
+
+/// Checks every crosslink invariant of `MODEL.md` right after an update.
+pub fn check_invariants(bio: &Biofilm) -> Result<(), String> {
+    let sys = &bio.sim.system;
+    let roles = bio.roles();
+    let mut held = vec![0u32; sys.particles.len()];
+    let (mut n_pp, mut n_pb) = (0, 0);
+    for b in sys.bonds.list() {
+        if b.kind == bond_types::BACKBONE {
+            continue;
+        }
+        held[b.a as usize] += 1;
+        held[b.b as usize] += 1;
+        match (roles[b.a as usize], roles[b.b as usize]) {
+            (Role::Polymer(c), Role::Polymer(d)) => {
+                if c == d {
+                    return Err(format!("p–p crosslink ({}, {}) inside chain {c}", b.a, b.b));
+                }
+                if b.kind != bond_types::CROSSLINK_PP {
+                    return Err("p–p crosslink with the p–b bond type".into());
+                }
+                n_pp += 1;
+            }
+            (Role::Polymer(_), Role::Sticky(_)) | (Role::Sticky(_), Role::Polymer(_)) => {
+                if b.kind != bond_types::CROSSLINK_PB {
+                    return Err("p–b crosslink with the p–p bond type".into());
+                }
+                n_pb += 1;
+            }
+            other => return Err(format!("crosslink between non-linkers {other:?}")),
+        }
+        let p = &sys.particles;
+        let (i, j) = (p.index_of(b.a), p.index_of(b.b));
+        let d = sys.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if l > bio.config.crosslinks.r_break {
+            return Err(format!("crosslink ({}, {}) of length {l} survived the update", b.a, b.b));
+        }
+    }
+    if let Some(t) = held.iter().position(|&h| h > 1) {
+        return Err(format!("linker {t} holds {} crosslinks", held[t]));
+    }
+    if bio.counts() != (n_pp, n_pb) {
+        return Err(format!("the model counts {:?} crosslinks, the bonds ({n_pp}, {n_pb})", bio.counts()));
+    }
+    let bound = bio.config.polymers.chains * bio.config.polymers.length;
+    if n_pp + n_pb > bound {
+        return Err(format!("{} crosslinks exceed N_p·B_p = {bound}", n_pp + n_pb));
+    }
+    Ok(())
+}
+
+/// Current axis (long, smallest-inertia principal axis) of each bacterium.
+fn axes(bio: &Biofilm) -> Vec<([f64; 3], [f64; 3])> {
+    bio.sim
+        .system
+        .bodies
+        .iter()
+        .map(|b| {
+            let k = (0..3).min_by(|&x, &y| b.inertia[x].total_cmp(&b.inertia[y])).unwrap();
+            let m = rotation_matrix(b.quat);
+            (b.com, [m[0][k], m[1][k], m[2][k]])
+        })
+        .collect()
+}
+
+/// Checks that no solvent or polymer bead is inside a bacterium (deeper than half a bead spacing
+/// below the shell surface); the number of beads checked.
+pub fn no_bead_inside_the_bacteria(bio: &Biofilm) -> Result<usize, String> {
+    let b = &bio.config.bacteria;
+    let (rad, h) = (b.radius, 0.5 * b.length);
+    let sys = &bio.sim.system;
+    let p = &sys.particles;
+    let mut checked = 0;
+    for (com, u) in axes(bio) {
+        for i in 0..p.len() {
+            if p.kind[i] != types::SOLVENT && p.kind[i] != types::POLYMER {
+                continue;
+            }
+            let d = sys.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - com[k]));
+            let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-h, h);
+            let e: f64 = (0..3).map(|k| (d[k] - t * u[k]).powi(2)).sum::<f64>().sqrt();
+            if e <= rad - 0.5 {
+                return Err(format!(
+                    "{} bead {} at {e:.3} from the axis of a bacterium of radius {rad}",
+                    ["solvent", "polymer"][p.kind[i] as usize],
+                    p.tag[i]
+                ));
+            }
+            checked += 1;
+        }
+    }
+    Ok(checked)
 }
