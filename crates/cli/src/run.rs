@@ -12,9 +12,26 @@ use std::path::PathBuf;
 /// Arguments of `biofilm config`.
 #[derive(Args, Debug)]
 pub struct ConfigArgs {
-    /// Preset to print (`default` or `paper`).
+    /// Preset to print (`default`, `paper` or `study`).
     #[arg(long, default_value = "default")]
     preset: String,
+    /// With `--preset paper`: the paper's composition (bacteria's volume fraction, shell beads
+    /// per polymer bead, chains of 100) in a box near this edge (rc).
+    #[arg(long = "box", value_name = "L")]
+    box_length: Option<f64>,
+}
+
+/// The preset `name`, scaled to the paper's composition near `box_length` if given, and the
+/// comment that says how.
+fn preset(name: &str, box_length: Option<f64>) -> Result<(Config, String)> {
+    match box_length {
+        None => Ok((Config::preset(name)?, String::new())),
+        Some(l) if name == "paper" => {
+            let (c, composition) = Config::paper_at_box(l)?;
+            Ok((c, composition.comment()))
+        }
+        Some(_) => bail!("--box scales the paper's composition: use it with --preset paper, not --preset {name}"),
+    }
 }
 
 /// Arguments of `biofilm run`.
@@ -22,14 +39,18 @@ pub struct ConfigArgs {
 pub struct RunArgs {
     /// TOML configuration (missing keys take the defaults); without it the preset runs.
     config: Option<PathBuf>,
-    /// Preset used when no CONFIG is given (`default` or `paper`).
+    /// Preset used when no CONFIG is given (`default`, `paper` or `study`).
     #[arg(long, default_value = "default")]
     preset: String,
+    /// With `--preset paper`: the paper's composition in a box near this edge (see `biofilm
+    /// config --box`).
+    #[arg(long = "box", value_name = "L", conflicts_with = "config")]
+    box_length: Option<f64>,
     /// Output directory.
     #[arg(long, default_value = "biofilm-run")]
     out: PathBuf,
     /// Continue the run in this directory from its last checkpoint (uses its config.toml).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out", "box_length"])]
     resume: Option<PathBuf>,
     /// Stop after this many steps in total, as if killed (for testing resume).
     #[arg(long, hide = true)]
@@ -44,7 +65,8 @@ pub struct RunArgs {
 
 /// Prints the documented configuration.
 pub fn config(args: &ConfigArgs) -> Result<()> {
-    print!("{}", Config::preset(&args.preset)?.documented_toml());
+    let (config, comment) = preset(&args.preset, args.box_length)?;
+    print!("{comment}{}", config.documented_toml());
     Ok(())
 }
 
@@ -65,7 +87,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         None => {
             let config = match &args.config {
                 Some(path) => read_config(path)?,
-                None => Config::preset(&args.preset)?,
+                None => preset(&args.preset, args.box_length)?.0,
             };
             (config, args.out.clone(), false)
         }

@@ -264,6 +264,51 @@ type DocumentedKey = (&'static str, toml::Value, &'static str);
 /// The named presets.
 pub const PRESETS: [&str; 3] = ["default", "paper", "study"];
 
+/// The paper's box edge (rc).
+pub const PAPER_BOX: f64 = 45.0;
+/// The paper's number of bacteria (of 440 beads each).
+pub const PAPER_BACTERIA: usize = 184;
+/// The paper's number of EPS chains.
+pub const PAPER_CHAINS: usize = 80;
+/// The paper's chain length (beads).
+pub const PAPER_CHAIN_LENGTH: usize = 100;
+
+/// The paper's composition in a box near a given size: what [`Config::paper_at_box`] chose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PaperComposition {
+    /// The box edge asked for (rc).
+    pub asked: f64,
+    /// The box edge chosen (rc): the one whose volume holds the bacteria at the paper's volume
+    /// fraction exactly.
+    pub length: f64,
+    /// Bacteria.
+    pub bacteria: usize,
+    /// Chains of [`PAPER_CHAIN_LENGTH`].
+    pub chains: usize,
+    /// Shell beads per polymer bead, and the paper's.
+    pub shell_per_polymer: (f64, f64),
+}
+
+impl PaperComposition {
+    /// The composition as comment lines for the top of a configuration file.
+    pub fn comment(&self) -> String {
+        format!(
+            "# The paper's composition scaled to a box near {asked}: {b} bacteria and {c} chains of {n} in a box of\n\
+             # {l:.3} (the box whose volume holds {b} bacteria at the paper's volume fraction, {b0} in 45³),\n\
+             # {ratio:.2} shell beads per polymer bead (the paper's {paper:.2}, {dev:+.1} %), chains of {n} as the paper's.\n",
+            asked = self.asked,
+            b = self.bacteria,
+            c = self.chains,
+            n = PAPER_CHAIN_LENGTH,
+            l = self.length,
+            b0 = PAPER_BACTERIA,
+            ratio = self.shell_per_polymer.0,
+            paper = self.shell_per_polymer.1,
+            dev = 100.0 * (self.shell_per_polymer.0 / self.shell_per_polymer.1 - 1.0),
+        )
+    }
+}
+
 impl Config {
     /// A named preset: `default` (small: 4 bacteria, 16 chains of 50, box 16, a few minutes on
     /// 2 cores) or `paper` (the paper's 184 bacteria of 440 beads and 80 chains of 100 at ρ = 3,
@@ -290,9 +335,14 @@ impl Config {
             }
             "paper" => {
                 let mut c = Self::default();
-                c.bx.length = 45.0;
-                c.bacteria.count = 184;
-                c.polymers = Polymers { chains: 80, length: 100, ..Polymers::default() };
+                c.bx.length = PAPER_BOX;
+                c.bacteria.count = PAPER_BACTERIA;
+                c.polymers = Polymers { chains: PAPER_CHAINS, length: PAPER_CHAIN_LENGTH, ..Polymers::default() };
+                // The paper's kinetics: one event per window of τ_G = 2 τ0. Its N_G = 10⁵ MC
+                // events are the 10⁵ windows of its 2·10⁵ τ0 production; our kinetics also runs
+                // during the 10⁵ τ0 equilibration (5·10⁴ more events), which the paper leaves open.
+                c.crosslinks.scheme = Scheme::Paper;
+                c.crosslinks.events_per_window = 1;
                 c.run.equilibration = 1e5;
                 c.run.production = 2e5;
                 c.run.trajectory_every = 1000.0;
@@ -302,6 +352,43 @@ impl Config {
             }
             other => Err(invalid("preset", other, format!("one of {PRESETS:?}"))),
         }
+    }
+
+    /// The `paper` preset at the paper's composition in a box near `length`: bacteria and chains
+    /// of 100 in the paper's proportions, the box sized so that the bacteria fill the paper's
+    /// volume fraction exactly. For each chain count, the bacteria count nearest the paper's
+    /// shell-to-polymer ratio is taken, and of those within 10 % of that ratio the one whose box
+    /// is nearest `length` wins. At 16 that is 9 bacteria and 4 chains in a box of 16.46.
+    pub fn paper_at_box(length: f64) -> Result<(Self, PaperComposition), ConfigError> {
+        if !(length.is_finite() && length > 0.0) {
+            return Err(invalid("--box", length, "a positive box edge (rc)"));
+        }
+        let beads = Bacteria::default().beads as f64;
+        let paper_ratio = PAPER_BACTERIA as f64 * beads / (PAPER_CHAINS * PAPER_CHAIN_LENGTH) as f64;
+        let box_of = |b: usize| PAPER_BOX * (b as f64 / PAPER_BACTERIA as f64).cbrt();
+        let ratio = |b: usize, c: usize| b as f64 * beads / (c * PAPER_CHAIN_LENGTH) as f64;
+        let best = (1..=PAPER_CHAINS * 64)
+            .flat_map(|c| {
+                let ideal = c as f64 * PAPER_CHAIN_LENGTH as f64 * paper_ratio / beads;
+                [ideal.floor() as usize, ideal.ceil() as usize].map(move |b| (b, c))
+            })
+            .filter(|&(b, c)| b > 0 && (ratio(b, c) / paper_ratio - 1.0).abs() <= 0.10)
+            .min_by(|x, y| (box_of(x.0) - length).abs().total_cmp(&(box_of(y.0) - length).abs()))
+            .expect("chains up to 64× the paper's cover every box");
+        let (bacteria, chains) = best;
+        let mut c = Self::preset("paper")?;
+        c.bx.length = box_of(bacteria);
+        c.bacteria.count = bacteria;
+        c.polymers.chains = chains;
+        c.validate()?;
+        let composition = PaperComposition {
+            asked: length,
+            length: c.bx.length,
+            bacteria,
+            chains,
+            shell_per_polymer: (ratio(bacteria, chains), paper_ratio),
+        };
+        Ok((c, composition))
     }
 
     /// Parses TOML (missing keys take their defaults) and validates it.
@@ -605,6 +692,28 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_paper_preset_runs_the_papers_kinetics_at_its_composition_in_any_box() {
+        let paper = Config::preset("paper").unwrap();
+        assert_eq!((paper.crosslinks.scheme, paper.crosslinks.events_per_window), (Scheme::Paper, 1));
+        assert!(paper.documented_toml().contains("scheme = \"paper\""));
+        let fraction = |c: &Config| c.bacteria.count as f64 / c.bx.length.powi(3);
+        let shells =
+            |c: &Config| (c.bacteria.count * c.bacteria.beads) as f64 / (c.polymers.chains * c.polymers.length) as f64;
+        for asked in [12.0, 16.0, 20.0, 30.0, 45.0] {
+            let (c, comp) = Config::paper_at_box(asked).unwrap();
+            assert!((fraction(&c) / fraction(&paper) - 1.0).abs() < 0.05, "{asked}: {comp:?}");
+            assert!((shells(&c) / shells(&paper) - 1.0).abs() <= 0.10, "{asked}: {comp:?}");
+            assert_eq!(c.polymers.length, 100);
+            assert!((c.bx.length - asked).abs() < 0.15 * asked, "{asked}: {comp:?}");
+            assert!(comp.comment().contains(&format!("{} bacteria", c.bacteria.count)));
+        }
+        let (c, _) = Config::paper_at_box(16.0).unwrap();
+        assert_eq!((c.bacteria.count, c.polymers.chains), (9, 4));
+        let (c, _) = Config::paper_at_box(45.0).unwrap();
+        assert_eq!((c.bacteria.count, c.polymers.chains, c.bx.length), (184, 80, 45.0));
+    }
 
     #[test]
     fn documented_toml_round_trips_and_lists_every_key() {
