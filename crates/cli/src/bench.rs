@@ -8,6 +8,7 @@
 //! the streaming profile, to time what the sheared boundaries cost.
 
 use anyhow::{Context, Result};
+use biofilm_engine::cpu::Kernels;
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
 use biofilm_engine::{Settings, Simulation};
@@ -87,6 +88,8 @@ struct BenchResult {
     peak_rss_bytes_per_bead: Option<f64>,
     /// Share of the timed wall time spent in crosslink updates (biofilm workload only).
     kinetics_fraction: Option<f64>,
+    /// The SIMD paths the kernels ran on, and how they were chosen (timed at start-up).
+    kernels: Kernels,
     version: &'static str,
 }
 
@@ -215,6 +218,7 @@ fn report(
         samples: tally.samples,
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
         kinetics_fraction,
+        kernels: sim.kernels().clone(),
         version: env!("CARGO_PKG_VERSION"),
     };
     println!("{}", serde_json::to_string_pretty(&result)?);

@@ -1,14 +1,19 @@
 //! Which SIMD paths the kernels may take on this CPU: detected once, at run time.
 //!
 //! Every SIMD path gives bit-for-bit the results of the portable code (each has a test that
-//! checks it), so the choice changes speed only. `BIOFILM_SIMD=avx2` or `BIOFILM_SIMD=portable`
-//! caps the choice (for benchmarks that compare the paths in one binary); `avx512` or no value is
-//! the widest path the CPU has, and any other value is reported on stderr and treated so.
+//! checks it), so the choice changes speed only. Which path is fastest depends on the CPU's
+//! generation, not only on its flags (512-bit gathers and the AVX-512 frequency licence cost more
+//! on some), so each simulation times the paths on its own system when it starts and keeps the
+//! fastest ([`Kernels`]). `BIOFILM_SIMD=avx512`, `avx2` or `portable` fixes the path instead
+//! (capped at what the CPU has; for benchmarks that compare the paths in one binary); any other
+//! value is reported on stderr and ignored.
 
+use serde::Serialize;
 use std::sync::OnceLock;
 
 /// The widest instruction set the kernels use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Simd {
     /// Plain Rust, whatever the compiler makes of it for the baseline target.
     Portable,
@@ -18,28 +23,63 @@ pub enum Simd {
     Avx512,
 }
 
-/// The SIMD level detected on this CPU, capped by `BIOFILM_SIMD` if it is set.
-pub fn simd() -> Simd {
-    static LEVEL: OnceLock<Simd> = OnceLock::new();
-    *LEVEL.get_or_init(|| {
-        let cap = match std::env::var("BIOFILM_SIMD").as_deref() {
-            Ok("portable") => Simd::Portable,
-            Ok("avx2") => Simd::Avx2,
-            Ok("avx512") | Err(std::env::VarError::NotPresent) => Simd::Avx512,
-            Ok(other) => {
-                eprintln!(
-                    "warning: BIOFILM_SIMD = {other:?} is not one of portable, avx2, avx512; \
-                     using the widest path this CPU has"
-                );
-                Simd::Avx512
+/// The path `BIOFILM_SIMD` fixes, capped at what the CPU has; None when it is unset (or not
+/// one of the names, which is reported once on stderr).
+pub fn forced() -> Option<Simd> {
+    static FORCED: OnceLock<Option<Simd>> = OnceLock::new();
+    *FORCED.get_or_init(|| {
+        let level = match std::env::var("BIOFILM_SIMD") {
+            Ok(v) if v == "portable" => Some(Simd::Portable),
+            Ok(v) if v == "avx2" => Some(Simd::Avx2),
+            Ok(v) if v == "avx512" => Some(Simd::Avx512),
+            Err(std::env::VarError::NotPresent) => None,
+            Ok(v) => {
+                eprintln!("warning: BIOFILM_SIMD = {v:?} is not one of portable, avx2, avx512; ignored");
+                None
             }
             Err(std::env::VarError::NotUnicode(v)) => {
-                eprintln!("warning: BIOFILM_SIMD = {v:?} is not one of portable, avx2, avx512; using the widest path");
-                Simd::Avx512
+                eprintln!("warning: BIOFILM_SIMD = {v:?} is not one of portable, avx2, avx512; ignored");
+                None
             }
         };
-        detected().min(cap)
+        level.map(|l| l.min(detected()))
     })
+}
+
+/// The path for code that does not time its choice: the one `BIOFILM_SIMD` fixes, else the
+/// widest the CPU has.
+pub fn simd() -> Simd {
+    forced().unwrap_or_else(detected)
+}
+
+/// The paths this CPU has, narrowest first.
+pub fn available() -> Vec<Simd> {
+    [Simd::Portable, Simd::Avx2, Simd::Avx512].into_iter().filter(|&l| l <= detected()).collect()
+}
+
+/// How the paths of a simulation were chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Choice {
+    /// Timed on the simulation's own system when it started (the fastest kept).
+    Measured,
+    /// Fixed by `BIOFILM_SIMD`.
+    Environment,
+}
+
+/// The SIMD paths one simulation runs its pair kernel and its neighbour-list build on.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Kernels {
+    /// The DPD pair kernel's path.
+    pub pair: Simd,
+    /// The neighbour-list build's path (AVX-512 or portable; AVX2 builds as portable).
+    pub neighbour: Simd,
+    /// How they were chosen.
+    pub choice: Choice,
+    /// Seconds per call of each pair path timed (narrowest first), empty when not measured.
+    pub pair_s: Vec<(Simd, f64)>,
+    /// Seconds per call of each neighbour-list path timed, empty when not measured.
+    pub neighbour_s: Vec<(Simd, f64)>,
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -191,7 +191,7 @@ impl DpdForce {
     }
 
     /// [`Self::compute`] on the SIMD path `level`, which must not exceed what the CPU has.
-    fn compute_with(
+    pub(crate) fn compute_with(
         &self,
         level: Simd,
         nl: &NeighbourList,

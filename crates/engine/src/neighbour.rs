@@ -597,7 +597,7 @@ impl NeighbourList {
     }
 
     /// [`Self::build`] on the SIMD path `level` (AVX-512 or portable).
-    fn build_with(
+    pub(crate) fn build_with(
         &mut self,
         level: crate::cpu::Simd,
         bx: &PeriodicBox,

@@ -23,6 +23,7 @@
 //! oscillatory shear that frame accelerates, so such a particle misses the frame's acceleration
 //! γ0 ω² Lz for at most a rebuild interval (a few steps).
 
+use crate::cpu::{self, Choice, Kernels, Simd};
 use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{NeighbourList, Top2};
@@ -34,6 +35,7 @@ use crate::thermo::{Energies, Thermo, Virials};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Integrator and bookkeeping settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -166,6 +168,7 @@ pub struct Simulation {
     energies: Energies,
     strain: f64,
     strain_at_build: f64,
+    kernels: Kernels,
 }
 
 impl Simulation {
@@ -185,6 +188,7 @@ impl Simulation {
             }
             sim.rebuild();
             sim.compute_forces(true);
+            sim.choose_kernels();
         });
         Ok(sim)
     }
@@ -238,7 +242,75 @@ impl Simulation {
             energies: Energies::default(),
             strain,
             strain_at_build: strain,
+            kernels: Kernels {
+                pair: cpu::simd(),
+                neighbour: cpu::simd(),
+                choice: if cpu::forced().is_some() { Choice::Environment } else { Choice::Measured },
+                pair_s: Vec::new(),
+                neighbour_s: Vec::new(),
+            },
         })
+    }
+
+    /// Times each SIMD path of the pair kernel and of the neighbour-list build on this system
+    /// (the best of three calls each) and keeps the fastest, unless `BIOFILM_SIMD` fixes them.
+    /// Every path gives the same results bit for bit, so this changes the speed only; the state
+    /// is left as it was (the list is rebuilt unsorted from the same positions, its build count
+    /// restored, and the pair kernel writes to scratch).
+    fn choose_kernels(&mut self) {
+        if self.kernels.choice == Choice::Environment {
+            return;
+        }
+        fn best_of_three(f: &mut dyn FnMut()) -> f64 {
+            (0..3)
+                .map(|_| {
+                    let t = Instant::now();
+                    f();
+                    t.elapsed().as_secs_f64()
+                })
+                .fold(f64::INFINITY, f64::min)
+        }
+        let fastest = |times: &[(Simd, f64)]| times.iter().min_by(|a, b| a.1.total_cmp(&b.1)).map(|t| t.0);
+        let rebuilds = self.nl.rebuilds();
+        let mut neighbour_s = Vec::new();
+        for level in cpu::available().into_iter().filter(|&l| l != Simd::Avx2) {
+            self.kernels.neighbour = level;
+            neighbour_s.push((level, best_of_three(&mut || self.rebuild_with(false))));
+        }
+        self.nl.set_rebuilds(rebuilds);
+        let sys = &self.system;
+        let mut scratch = vec![[0.0; 3]; sys.particles.len()];
+        let vel = if self.settings.lambda != 0.5 { &self.predicted } else { &sys.particles.vel };
+        let inputs = PairInputs {
+            bx: &sys.bx,
+            pos: &sys.particles.pos,
+            vel,
+            kind: &sys.particles.kind,
+            tag: &sys.particles.tag,
+            step: self.step,
+            seed: self.settings.seed,
+            dt: self.settings.dt,
+        };
+        let pair_s: Vec<(Simd, f64)> = cpu::available()
+            .into_iter()
+            .map(|level| {
+                (
+                    level,
+                    best_of_three(&mut || {
+                        std::hint::black_box(self.dpd.compute_with(level, &self.nl, &inputs, &mut scratch, false));
+                    }),
+                )
+            })
+            .collect();
+        self.kernels.pair = fastest(&pair_s).unwrap_or(Simd::Portable);
+        self.kernels.neighbour = fastest(&neighbour_s).unwrap_or(Simd::Portable);
+        self.kernels.pair_s = pair_s;
+        self.kernels.neighbour_s = neighbour_s;
+    }
+
+    /// The SIMD paths this simulation runs on and how they were chosen.
+    pub fn kernels(&self) -> &Kernels {
+        &self.kernels
     }
 
     /// Captures the simulation for a checkpoint. Wraps, re-sorts and rebuilds the list first
@@ -268,6 +340,8 @@ impl Simulation {
         let mut sim = Self::assemble(system, dpd, settings, state.step)?;
         sim.nl.set_rebuilds(state.rebuilds.saturating_sub(1));
         sim.resort_now();
+        let pool = sim.pool.clone();
+        pool.install(|| sim.choose_kernels());
         Ok(sim)
     }
 
@@ -554,7 +628,7 @@ impl Simulation {
         if !sys.bodies.is_empty() || (!bonded_interact && !bonds.is_empty()) {
             self.may_exclude.par_extend((0..p.len()).into_par_iter().with_min_len(4096).map(candidate));
         }
-        self.nl.build(&bx, &p.pos, &self.may_exclude, |i, j| {
+        self.nl.build_with(self.kernels.neighbour, &bx, &p.pos, &self.may_exclude, |i, j| {
             (p.body[i] != NO_BODY && p.body[i] == p.body[j]) || (!bonded_interact && bonds.contains(p.tag[i], p.tag[j]))
         });
         self.built_bond_generation = sys.bonds.generation();
@@ -576,7 +650,7 @@ impl Simulation {
             seed: self.settings.seed,
             dt: self.settings.dt,
         };
-        let pair = self.dpd.compute(&self.nl, &inputs, &mut force, measure);
+        let pair = self.dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
         let bonds = sys.bonds.compute(&sys.bx, &sys.particles, &mut force);
         sys.particles.force = force;
         let mut rigid = Sym3::default();

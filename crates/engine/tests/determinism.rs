@@ -52,3 +52,23 @@ fn total_momentum_is_conserved_to_round_off() {
         }
     }
 }
+
+/// The start-up timing of the SIMD paths picks the fastest it timed, on every path the CPU has,
+/// and leaves no trace in the state: one neighbour-list build, as before it existed.
+#[test]
+fn kernels_are_chosen_by_timing_and_change_nothing() {
+    use biofilm_engine::cpu::{self, Choice, Simd};
+    let sim = common::everything(8.0, 2, 5);
+    let k = sim.kernels();
+    if cpu::forced().is_some() {
+        assert_eq!(k.choice, Choice::Environment);
+        return;
+    }
+    assert_eq!(k.choice, Choice::Measured);
+    let timed = |t: &[(Simd, f64)]| t.iter().map(|x| x.0).collect::<Vec<_>>();
+    assert_eq!(timed(&k.pair_s), cpu::available());
+    assert_eq!(timed(&k.neighbour_s), cpu::available().into_iter().filter(|&l| l != Simd::Avx2).collect::<Vec<_>>());
+    let fastest = |t: &[(Simd, f64)]| t.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+    assert_eq!((k.pair, k.neighbour), (fastest(&k.pair_s), fastest(&k.neighbour_s)));
+    assert_eq!(sim.neighbour_list().rebuilds(), 1);
+}

@@ -47,8 +47,35 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 
 /// Writes `dir/version.json`: the program and version that made an output directory.
 pub fn write_version(dir: &Path) -> Result<()> {
-    let v = serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") });
+    write_version_with(dir, serde_json::Value::Null)
+}
+
+/// [`write_version`] with the SIMD paths a run's kernels chose (and their timings) and the CPU
+/// they were chosen on, under `kernels` and `cpu`.
+pub fn write_run_version(dir: &Path, kernels: &biofilm_engine::cpu::Kernels) -> Result<()> {
+    write_version_with(dir, serde_json::to_value(kernels)?)
+}
+
+fn write_version_with(dir: &Path, kernels: serde_json::Value) -> Result<()> {
+    let mut v = serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") });
+    if !kernels.is_null() {
+        v["kernels"] = kernels;
+        v["cpu"] = cpu_model().into();
+    }
     write_atomic(&dir.join("version.json"), &serde_json::to_string_pretty(&v)?)
+}
+
+/// The CPU's model name (`/proc/cpuinfo`), or "unknown".
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// A plateau value: the mean over the steady-state window with its autocorrelation-corrected error.
@@ -229,7 +256,6 @@ pub fn run(
         }
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         write_atomic(&out.join("config.toml"), &config.documented_toml())?;
-        write_version(out)?;
         None
     };
     let saved = |name: &str| checkpoint.as_ref().map(|ck| ck.operation(name));
@@ -237,6 +263,8 @@ pub fn run(
         Some(ck) => ck.restore(config, built)?,
         None => RunState::new(Biofilm::new(config, built)?),
     };
+    // The kernels of this session (a resumed one times them again, on its own machine).
+    write_run_version(out, state.bio.sim.kernels())?;
     let mut run = RunLoop::new(state)
         .with(CrosslinkUpdater::new(config)?)
         .with(EventsWriter::open(&events, config, saved("events").as_ref())?)
