@@ -14,7 +14,7 @@ use crate::biofilm::{Biofilm, Observables};
 use crate::builder::{self, BuildReport};
 use crate::config::Config;
 use crate::files::{events, timeseries};
-use crate::kinetics::EventKind;
+use crate::kinetics::{Channel, EventKind};
 use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, TimeseriesWriter, TrajectoryWriter};
 use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
 use anyhow::{Context, Result, bail};
@@ -210,6 +210,32 @@ pub struct Summary {
     pub events_broken: usize,
     /// Crosslinks broken for exceeding R_max.
     pub events_forced: usize,
+    /// The events of the p–p channel.
+    pub events_pp: ChannelEvents,
+    /// The events of the p–b channel.
+    pub events_pb: ChannelEvents,
+}
+
+/// The events of one crosslink channel over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ChannelEvents {
+    /// Crosslinks created.
+    pub created: usize,
+    /// Crosslinks broken by the kinetics.
+    pub broken: usize,
+    /// Crosslinks broken for exceeding R_max (a break no creation balances: none form beyond
+    /// r_max).
+    pub forced: usize,
+    /// Forced breaks among all breaks of the channel (NaN without breaks).
+    pub forced_fraction: f64,
+}
+
+impl ChannelEvents {
+    fn of(events: &[events::Row], channel: Channel) -> Self {
+        let count = |kind: EventKind| events.iter().filter(|e| e.kind == kind && e.channel == channel).count();
+        let (created, broken, forced) = (count(EventKind::Create), count(EventKind::Break), count(EventKind::Forced));
+        Self { created, broken, forced, forced_fraction: forced as f64 / (broken + forced) as f64 }
+    }
 }
 
 /// What a run tells its caller while it goes.
@@ -310,6 +336,8 @@ fn summarise(
         events_created: count(EventKind::Create),
         events_broken: count(EventKind::Break),
         events_forced: count(EventKind::Forced),
+        events_pp: ChannelEvents::of(&events, Channel::PolymerPolymer),
+        events_pb: ChannelEvents::of(&events, Channel::PolymerBacterium),
     })
 }
 

@@ -98,6 +98,12 @@ fn crosslinks_run_from_the_first_window_on() {
     let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
     let times: Vec<f64> = events.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
     assert_eq!(times.len(), summary.events_created + summary.events_broken + summary.events_forced);
+    // Per channel, the same events.
+    let (pp, pb) = (summary.events_pp, summary.events_pb);
+    assert_eq!((pp.created + pb.created, pp.broken + pb.broken), (summary.events_created, summary.events_broken));
+    assert_eq!(pp.forced + pb.forced, summary.events_forced);
+    let forced_pb = events.lines().filter(|l| l.contains(",Forced,") && l.contains(",pb,")).count();
+    assert_eq!(pb.forced, forced_pb, "{events}");
     // Windows at 0.5, 1.0, …, 6.0: 12 of them, 5 events each (fewer only if nothing is eligible).
     let windows: std::collections::BTreeSet<u64> = times.iter().map(|t| (t / 0.5).round() as u64).collect();
     assert!(times.iter().all(|t| ((t / 0.5).round() * 0.5 - t).abs() < 1e-9), "an event off the window times");
