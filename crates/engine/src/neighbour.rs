@@ -172,6 +172,11 @@ unsafe impl Send for SharedSlots {}
 /// Cells per pair range along x.
 const X_SUBDIVISION: usize = 4;
 
+/// The most cells a list's grid may have: 2^24, a cubic box of edge about 200 at cutoff + skin
+/// = 1.3 (the paper's box of edge 45 has 1.7·10^5). [`crate::Simulation`] refuses a larger box
+/// rather than allocate its grid.
+pub const MAX_CELLS: f64 = (1u64 << 24) as f64;
+
 /// The two largest squared displacements seen so far (NaN counts as infinitely large).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Top2(pub [f64; 2]);
@@ -427,7 +432,29 @@ enum Gap {
 impl NeighbourList {
     /// An empty list for pair interactions up to `cutoff`, keeping pairs up to `cutoff + skin`.
     pub fn new(bx: &PeriodicBox, cutoff: f64, skin: f64) -> Self {
-        let range = cutoff + skin;
+        let grid = Self::grid_of(bx, cutoff + skin);
+        let n_slabs = if grid[2] >= 4 { grid[2] } else { 1 };
+        Self {
+            cutoff,
+            skin,
+            grid,
+            cell_start: Vec::new(),
+            cell_order: Vec::new(),
+            cell_of: Vec::new(),
+            binned: [Vec::new(), Vec::new(), Vec::new()],
+            slabs: vec![Slab::default(); n_slabs],
+            pos_at_build: Vec::new(),
+            rebuilds: 0,
+        }
+    }
+
+    /// The number of cells [`Self::new`] cuts `bx` into, as a float (it need not fit a usize).
+    pub fn cell_count(bx: &PeriodicBox, cutoff: f64, skin: f64) -> f64 {
+        Self::grid_of(bx, cutoff + skin).iter().map(|&n| n as f64).product()
+    }
+
+    /// Cells along x, y, z for pairs up to `range`.
+    fn grid_of(bx: &PeriodicBox, range: f64) -> [usize; 3] {
         let l = bx.lengths();
         let mut grid = [0usize; 3];
         for k in 1..3 {
@@ -444,19 +471,7 @@ impl NeighbourList {
         if grid[2] >= 4 {
             grid[2] -= grid[2] % 4;
         }
-        let n_slabs = if grid[2] >= 4 { grid[2] } else { 1 };
-        Self {
-            cutoff,
-            skin,
-            grid,
-            cell_start: Vec::new(),
-            cell_order: Vec::new(),
-            cell_of: Vec::new(),
-            binned: [Vec::new(), Vec::new(), Vec::new()],
-            slabs: vec![Slab::default(); n_slabs],
-            pos_at_build: Vec::new(),
-            rebuilds: 0,
-        }
+        grid
     }
 
     /// Pair cutoff the list was made for.

@@ -25,7 +25,7 @@
 
 use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
-use crate::neighbour::{NeighbourList, Top2};
+use crate::neighbour::{MAX_CELLS, NeighbourList, Top2};
 use crate::particles::NO_BODY;
 use crate::snapshot::SimulationState;
 use crate::system::System;
@@ -215,6 +215,16 @@ impl Simulation {
                     format!("a skin small enough that cutoff + skin ≤ half the box ({:.3})", 0.5 * l - dpd.cutoff()),
                 ));
             }
+        }
+        let cells = NeighbourList::cell_count(&system.bx, dpd.cutoff(), settings.skin);
+        if cells > MAX_CELLS {
+            return Err(EngineError::invalid(
+                "box",
+                format!("{:?}", system.bx.lengths()),
+                format!(
+                    "a box the neighbour list cuts into at most {MAX_CELLS} cells of edge cutoff + skin = {range} (this one: {cells:.3e})"
+                ),
+            ));
         }
         let pool = rayon::ThreadPoolBuilder::new().num_threads(settings.threads).build().map_err(|e| {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))

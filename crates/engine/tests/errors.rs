@@ -42,6 +42,22 @@ fn box_shorter_than_two_cutoffs_is_refused() {
 }
 
 #[test]
+fn a_box_too_large_for_the_cell_list_is_refused() {
+    // Found with the `checkpoint` fuzz target (fuzz/regressions/checkpoint/): a checkpoint (or
+    // a configuration) with a box of edge 10^15 made the neighbour list allocate ~10^45 cells,
+    // which aborted the process; at 10^300 the allocation's size overflowed, a panic.
+    let fluid = |l: f64| {
+        let sys = System::new(PeriodicBox::cubic(l, 2.0).unwrap(), vec![ParticleType { name: "S".into(), mass: 1.0 }]);
+        Simulation::new(sys.unwrap(), DpdForce::new(1, 1.0, 1.0).unwrap(), Settings::default())
+    };
+    for l in [1e3, 1e15, 1e300] {
+        let m = message(fluid(l).err().expect("a huge box must be refused"));
+        assert!(m.contains("`box`") && m.contains("at most 16777216 cells"), "{m}");
+    }
+    assert!(fluid(45.0).is_ok(), "the paper's box");
+}
+
+#[test]
 fn unknown_particle_type_is_refused() {
     let (mut sys, _) = FluidSpec::solvent(5.0, 1).build().unwrap();
     let m = message(sys.type_index("Q").unwrap_err());
