@@ -29,6 +29,13 @@ pub fn last_frame_network(path: &Path) -> Result<(u64, Network)> {
     let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
     let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
     let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
+    if bx.len() < 3 {
+        bail!(
+            "{}: frame {f} has a configuration/box of {} values, not Lx, Ly, Lz and the tilts",
+            path.display(),
+            bx.len()
+        );
+    }
     let l: [f64; 3] = std::array::from_fn(|k| bx[k] as f64);
     let types = gsd.read_strings(f, "particles/types")?.with_context(|| need("particles/types"))?;
     let typeid = gsd.read_u32(f, "particles/typeid")?.with_context(|| need("particles/typeid"))?;
@@ -176,6 +183,29 @@ mod tests {
         std::fs::remove_file(&path).unwrap();
         assert_eq!(step, 7);
         net
+    }
+
+    #[test]
+    fn a_frame_with_a_short_box_is_an_error() {
+        // Found by the `gsd` fuzz target (fuzz/regressions/gsd/empty-box.gsd): a frame whose
+        // configuration/box chunk holds fewer than three values was indexed out of bounds.
+        let types = ["S", "P", "B", "BS"].iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect();
+        let mut sys = System::new(PeriodicBox::cubic(L, 2.0).unwrap(), types).unwrap();
+        for name in bond_kind::NAMES {
+            sys.bonds.add_type(name, 30.0, 0.5).unwrap();
+        }
+        sys.add_particle([1.0, 1.0, 1.0], types::SOLVENT).unwrap();
+        let path = std::env::temp_dir().join(format!("biofilm-net-short-box-{}.gsd", std::process::id()));
+        GsdWriter::create(&path, "test").unwrap().write_frame(7, &sys, &bond_kind::NAMES).unwrap();
+        // Set N = 0 in the index entry of configuration/box (name id 1): an empty chunk.
+        let mut bytes = std::fs::read(&path).unwrap();
+        let index = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
+        let entry = (index..).step_by(32).find(|&e| u16::from_le_bytes([bytes[e + 28], bytes[e + 29]]) == 1).unwrap();
+        bytes[entry + 8..entry + 16].copy_from_slice(&0u64.to_le_bytes());
+        std::fs::write(&path, bytes).unwrap();
+        let e = format!("{:#}", last_frame_network(&path).unwrap_err());
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.contains("frame 0 has a configuration/box of 0 values"), "{e}");
     }
 
     fn along_x(x0: f64, y: f64, z: f64) -> Vec<[f64; 3]> {
