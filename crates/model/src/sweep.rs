@@ -98,6 +98,10 @@ pub fn builtin(name: &str) -> Result<&'static str> {
         .ok_or_else(|| anyhow!("--preset {name}: allowed: {}", BUILTIN.map(|b| b.0).join(", ")))
 }
 
+/// The most grid points a sweep may have (cases × axis values). A larger grid is an error, not
+/// an attempt to build its list of values and configurations in memory.
+pub const MAX_POINTS: usize = 100_000;
+
 /// One axis of the grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Axis {
@@ -157,8 +161,8 @@ fn axis_values(key: &str, spec: &toml::Value) -> Result<Vec<toml::Value>> {
             }
             let (start, stop, n) = (num("start")?, num("stop")?, num("num")?);
             let log = t.get("log").and_then(|v| v.as_bool()).unwrap_or(false);
-            if n < 1.0 || n.fract() != 0.0 {
-                bail!("grid.\"{key}\".num = {n}: allowed: a whole number ≥ 1");
+            if !(1.0..=MAX_POINTS as f64).contains(&n) || n.fract() != 0.0 {
+                bail!("grid.\"{key}\".num = {n}: allowed: a whole number from 1 to {MAX_POINTS}");
             }
             if log && !(start > 0.0 && stop > 0.0) {
                 bail!("grid.\"{key}\": a log range needs start and stop > 0, got {start} and {stop}");
@@ -219,6 +223,14 @@ impl Sweep {
             if case.is_empty() {
                 bail!("cases[{i}] sets no key");
             }
+        }
+        let sizes = std::iter::once(file.cases.len().max(1)).chain(axes.iter().map(|a| a.values.len()));
+        if sizes.clone().try_fold(1usize, |n, k| n.checked_mul(k).filter(|&n| n <= MAX_POINTS)).is_none() {
+            let sizes: Vec<String> = sizes.map(|k| k.to_string()).collect();
+            bail!(
+                "the sweep has {} grid points (cases × axis values): allowed: at most {MAX_POINTS}",
+                sizes.join(" × ")
+            );
         }
         if let Some(p) = &file.rheo {
             p.validate().context("in [rheo]")?;
@@ -768,6 +780,16 @@ mod tests {
             ("[sweep]\nreplica = 2\n", "replica"),
             ("[set]\n\"crosslinks.e_a\" = -1.0\n", "crosslinks.e_a"),
             ("[[cases]]\n\"crosslinks.e_a\" = -1.0\n", "cases[0]"),
+            // Found with the `sweep` fuzz target (fuzz/regressions/sweep/): a range of 10^18
+            // values panicked allocating them, one of 10^8 ran out of memory, and axes whose
+            // sizes multiply past usize overflowed the point count.
+            ("[grid]\n\"crosslinks.k\" = { start = 3.0, stop = 300.0, num = 1e18 }\n", "from 1 to 100000"),
+            ("[grid]\n\"crosslinks.k\" = { start = 3.0, stop = 300.0, num = 100000000 }\n", "crosslinks.k"),
+            (
+                "[grid]\n\"crosslinks.k\" = { start = 3.0, stop = 300.0, num = 1000 }\n\
+                 \"crosslinks.e_a\" = { start = 1.0, stop = 5.0, num = 1000 }\n",
+                "1 × 1000 × 1000 grid points",
+            ),
         ];
         for (text, named) in cases {
             let e = format!("{:#}", Sweep::from_toml(text, Path::new(".")).unwrap_err());
