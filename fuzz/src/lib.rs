@@ -23,8 +23,11 @@ use biofilm_model::sweep::Sweep;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// An entry point: the fuzzer's bytes in, `Err` with `biofilm`'s message when it rejects them.
+pub type Entry = fn(&[u8]) -> Result<(), String>;
+
 /// Every target: its name (the folder under `corpus/` and `regressions/`) and entry point.
-pub const TARGETS: [(&str, fn(&[u8]) -> Result<(), String>); 5] =
+pub const TARGETS: [(&str, Entry); 5] =
     [("config", config), ("sweep", sweep), ("fit_table", fit_table), ("checkpoint", checkpoint), ("gsd", gsd)];
 
 /// The small run of the seed corpus (`corpus/config/tiny.toml`): its checkpoint and trajectory
