@@ -43,8 +43,17 @@ impl Biofilm {
 
     /// Continues from a checkpoint: `built` is the freshly built model of `config` (for the
     /// roles and pair force; its system is not used), `state` the saved simulation (its shear
-    /// protocol included), `window` the index of the next kinetics window.
+    /// protocol included), `window` the index of the next kinetics window. The saved simulation
+    /// must hold as many particles as `config` builds (one role per bead).
     pub fn restore(config: &Config, built: Built, state: SimulationState, window: u64) -> Result<Self, EngineError> {
+        let (saved, n) = (state.system.particles.len(), built.roles.len());
+        if saved != n {
+            return Err(EngineError::invalid(
+                "particles",
+                saved,
+                format!("{n}, the beads of the configuration (is the checkpoint from another configuration?)"),
+            ));
+        }
         let sim = Simulation::from_state(state, built.dpd, engine_settings(config))?;
         let mut bio = Self::with_simulation(config, built.roles, sim);
         bio.window = window;
@@ -213,5 +222,29 @@ impl Biofilm {
             rg: self.radius_of_gyration(),
             anchored_bacteria: anchored.len(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builder::build;
+    use crate::snapshot::Snapshot;
+
+    #[test]
+    fn a_checkpoint_of_another_configuration_is_refused() {
+        // Found probing what the `checkpoint` fuzz target restores: a checkpoint restored
+        // against a configuration of fewer beads (e.g. an edited config.toml before
+        // `biofilm run --resume`) panicked indexing the roles at the first kinetics window.
+        let text = "[box]\nlength = 4.0\n[bacteria]\ncount = 1\nradius = 1.0\nlength = 1.0\nbeads = 40\n\
+                    [polymers]\nchains = 2\nlength = 6\n[run]\nthreads = 1\n";
+        let config = Config::from_toml(text).unwrap();
+        let mut bio = Biofilm::new(&config, build(&config).unwrap()).unwrap();
+        let snapshot = Snapshot::capture(&mut bio);
+        let mut other = config.clone();
+        other.bx.density = 1.0;
+        let e = snapshot.restore(&other, build(&other).unwrap()).err().expect("refused").to_string();
+        assert!(e.contains("`particles`: 188") && e.contains("another configuration"), "{e}");
+        assert!(snapshot.restore(&config, build(&config).unwrap()).is_ok());
     }
 }
