@@ -18,7 +18,8 @@ use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
 use biofilm_model::config::Config;
 use biofilm_model::files::trajectory::last_frame_network;
-use biofilm_model::run_loop::Checkpoint;
+use biofilm_model::operations::CrosslinkUpdater;
+use biofilm_model::run_loop::{Checkpoint, RunLoop, StepBudget};
 use biofilm_model::sweep::Sweep;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -144,8 +145,9 @@ pub fn fit_table(data: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-/// `biofilm run --resume`'s start: the bytes as a `checkpoint.json` ([`Checkpoint::read`]),
-/// the operations' saved states, and the restore against [`TINY_CONFIG`].
+/// `biofilm run --resume`: the bytes as a `checkpoint.json` ([`Checkpoint::read`]), the
+/// operations' saved states, the restore against [`TINY_CONFIG`], and the run continued with
+/// its crosslink kinetics through the next kinetics window.
 pub fn checkpoint(data: &[u8]) -> Result<(), String> {
     let file = Temp::file("checkpoint.json", data)?;
     let ck = Checkpoint::read(&file.0).map_err(|e| format!("{e:#}"))?;
@@ -154,7 +156,11 @@ pub fn checkpoint(data: &[u8]) -> Result<(), String> {
     }
     let config = Config::from_toml(TINY_CONFIG).expect("the tiny configuration is valid");
     let built = builder::build(&config).map_err(|e| e.to_string())?;
-    ck.restore(&config, built).map_err(|e| format!("{e:#}"))?;
+    let state = ck.restore(&config, built).map_err(|e| format!("{e:#}"))?;
+    let window = config.steps("crosslinks.tau_g", config.crosslinks.tau_g).expect("the tiny configuration is valid");
+    let end = state.bio.sim.step().saturating_add(window);
+    let kinetics = CrosslinkUpdater::new(&config).map_err(|e| format!("{e:#}"))?;
+    RunLoop::new(state).with(kinetics).run(end, &mut StepBudget::unlimited()).map_err(|e| format!("{e:#}"))?;
     Ok(())
 }
 
