@@ -147,8 +147,24 @@ pub fn fit_table(data: &[u8]) -> Result<(), String> {
 
 /// `biofilm run --resume`: the bytes as a `checkpoint.json` ([`Checkpoint::read`]), the
 /// operations' saved states, the restore against [`TINY_CONFIG`], and the run continued with
-/// its crosslink kinetics through the next kinetics window.
+/// its crosslink kinetics through the next kinetics window. Bytes that do not begin as a
+/// checkpoint file does (`{"format"`) are taken as the checkpoint's JSON and sealed with their
+/// CRC-32 first, so that mutations reach the parser and the restore instead of stopping at the
+/// checksum; sealed inputs test the checksum itself.
 pub fn checkpoint(data: &[u8]) -> Result<(), String> {
+    let sealed;
+    let data = if data.starts_with(b"{\"format\"") {
+        data
+    } else {
+        let crc = crc32fast::hash(data);
+        sealed = [
+            format!("{{\"format\":\"biofilm-checkpoint-1\",\"crc32\":\"{crc:08x}\",\"checkpoint\":").as_bytes(),
+            data,
+            b"}",
+        ]
+        .concat();
+        &sealed
+    };
     let file = Temp::file("checkpoint.json", data)?;
     let ck = Checkpoint::read(&file.0).map_err(|e| format!("{e:#}"))?;
     for name in ["events", "trajectory", "timeseries"] {
