@@ -240,8 +240,8 @@ fn a_full_disk_ends_the_run_with_a_message_and_keeps_what_was_finished() {
         biofilm().args(["run", config_path.to_str().unwrap(), "--out"]).arg(&whole).arg("--quiet").output().unwrap(),
         "the unbroken run",
     );
-    for f in ["timeseries.csv", "events.csv"] {
-        assert_eq!(fs::read(out_dir.join(f)).unwrap(), fs::read(whole.join(f)).unwrap(), "{f} differs");
+    for f in ["timeseries.csv", "events.csv", "trajectory.gsd"] {
+        assert!(fs::read(out_dir.join(f)).unwrap() == fs::read(whole.join(f)).unwrap(), "{f} differs");
     }
     drop(disk);
     fs::remove_dir_all(&root).unwrap();

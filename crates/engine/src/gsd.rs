@@ -22,7 +22,10 @@
 //! as libgsd does), the data are synced, and only then is the header rewritten (one 256-byte
 //! write) to count the new entries, and synced again. Nothing a committed header refers to is
 //! ever overwritten, so a run killed at any point leaves a file that opens with every frame
-//! whose [`GsdWriter::write_frame`] returned, and [`GsdWriter::append`] continues it.
+//! whose [`GsdWriter::write_frame`] returned, and [`GsdWriter::append`] continues it. A file
+//! this writer made is continued as the writer would have continued it without the kill — its
+//! index back in the region that writer would be using, the spare slots zero, nothing after the
+//! end — so a resumed run's trajectory has the bytes of one never interrupted.
 //!
 //! The header's `index_allocated_entries` counts exactly the committed entries; the spare slots
 //! lie physically after them. libgsd treats such an index as full, which is valid (it grows the
@@ -498,6 +501,46 @@ impl GsdReader {
     }
 }
 
+/// The index region and the end of the file an unbroken [`GsdWriter`] would have after writing
+/// the committed frames of `layout`, replayed from the sizes of their chunks; None when the file
+/// is not laid out as that writer lays it out (another writer made it, or an older version of
+/// this one resumed it), which the caller then continues without reproducing the layout.
+fn replay(layout: &Layout) -> Option<(Option<Region>, u64)> {
+    let names: Vec<String> = CHUNK_NAMES.iter().map(|s| s.to_string()).collect();
+    let nl = namelist_bytes(&names).len() as u64;
+    if layout.names != names
+        || layout.header.namelist_location != HEADER_SIZE
+        || layout.header.namelist_allocated_entries * NAME_SEGMENT != nl
+    {
+        return None;
+    }
+    let mut end = HEADER_SIZE + nl + ENTRY_SIZE;
+    let mut region: Option<Region> = None;
+    let mut done = 0u64;
+    let mut k = 0;
+    for frame in 0..layout.frames {
+        let mut chunks: Vec<&Entry> = layout.entries[k..].iter().take_while(|e| e.frame == frame).collect();
+        k += chunks.len();
+        chunks.sort_by_key(|e| e.location);
+        let mut pos = end;
+        for e in chunks.iter() {
+            if e.location != pos {
+                return None;
+            }
+            pos += e.data_len()?;
+        }
+        let total = done + chunks.len() as u64;
+        if region.is_none_or(|r| r.capacity < total) {
+            let r = Region { location: pos, capacity: (2 * total).max(INITIAL_INDEX_CAPACITY) };
+            pos = r.location + r.capacity * ENTRY_SIZE;
+            region = Some(r);
+        }
+        end = end.max(pos);
+        done = total;
+    }
+    (k == layout.entries.len()).then_some((region, end))
+}
+
 /// Spare index slots owned by the writer: `capacity` entries at `location`, of which the first
 /// `GsdWriter::entries` are committed and the rest counted by no header.
 #[derive(Clone, Copy, Debug)]
@@ -622,8 +665,15 @@ impl GsdWriter {
                     .unwrap_or(HEADER_SIZE);
             }
         }
-        // Bytes after the committed extent belong to no frame: a frame a killed writer did not
-        // finish, or spare index slots. Drop them.
+        // A file this writer made without a break is put back in the state an unbroken writer
+        // would have left after its `frames` frames, bytes and spare index slots included, so
+        // the frames appended next land where they would have: a resumed run writes the same
+        // bytes as one never killed.
+        if let Some((region, end)) = replay(&layout) {
+            return Self::continue_as_unbroken(file, path, layout, region, end);
+        }
+        // Otherwise bytes after the committed extent belong to no frame: a frame a killed
+        // writer did not finish, or spare index slots. Drop them.
         file.set_len(layout.extent)?;
         Ok(Self {
             file,
@@ -635,6 +685,67 @@ impl GsdWriter {
             frames: layout.frames,
             region: None,
             end: layout.extent,
+            broken: false,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Makes the file what an unbroken writer of its committed frames would have left: their
+    /// index entries in the index `region` that writer would be using, its spare slots zero, the
+    /// header counting the entries there, nothing after `end`. Crash-safe in this order: the
+    /// entries go where no committed header points (or are the same bytes), then the header
+    /// commits them, and only then are slots the new header does not count cleared.
+    fn continue_as_unbroken(
+        file: File,
+        path: &Path,
+        layout: Layout,
+        region: Option<Region>,
+        end: u64,
+    ) -> io::Result<Self> {
+        let n = layout.entries.len() as u64;
+        let mut header = layout.header.clone();
+        match region {
+            Some(r) => {
+                let mut ib = Vec::with_capacity(layout.entries.len() * ENTRY_SIZE as usize);
+                for e in &layout.entries {
+                    ib.extend_from_slice(&e.to_bytes());
+                }
+                write_at(&file, r.location, &ib)?;
+                file.sync_data()?;
+                header.index_location = r.location;
+                header.index_allocated_entries = n;
+            }
+            None => {
+                // No frame: the single zero slot `create` writes after the namelist.
+                header.index_location = HEADER_SIZE + header.namelist_allocated_entries * NAME_SEGMENT;
+                header.index_allocated_entries = 1;
+            }
+        }
+        write_at(&file, 0, &header.to_bytes())?;
+        file.sync_data()?;
+        let spare = match region {
+            Some(r) => (r.location + n * ENTRY_SIZE, (r.capacity - n) * ENTRY_SIZE),
+            None => (header.index_location, ENTRY_SIZE),
+        };
+        let zeros = vec![0u8; 1 << 16];
+        let mut cleared = 0;
+        while cleared < spare.1 {
+            let len = (spare.1 - cleared).min(zeros.len() as u64);
+            write_at(&file, spare.0 + cleared, &zeros[..len as usize])?;
+            cleared += len;
+        }
+        file.set_len(end)?;
+        file.sync_data()?;
+        Ok(Self {
+            file,
+            path: path.to_path_buf(),
+            header,
+            names: layout.names,
+            names_dirty: false,
+            entries: n,
+            frames: layout.frames,
+            region,
+            end,
             broken: false,
             scratch: Vec::new(),
         })

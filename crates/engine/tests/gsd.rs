@@ -512,3 +512,56 @@ fn sheared_box_is_written_with_its_tilt() {
     }
     assert!(crossed > 50, "the test needs particles that crossed the sheared boundary ({crossed})");
 }
+
+/// Frame `k` of a tiny system whose bead 2 walks across the periodic boundary.
+fn walking(k: u64) -> System {
+    let mut sys = tiny();
+    let i = sys.particles.index_of(2);
+    sys.particles.pos[i][0] += 0.37 * k as f64;
+    let p = &mut sys.particles;
+    sys.bx.wrap(&mut p.pos[i], &mut p.image[i], &mut p.vel[i]);
+    sys
+}
+
+fn write_walking(w: &mut GsdWriter, frames: std::ops::Range<u64>) {
+    let bond_names = ["b", "other"];
+    for k in frames {
+        w.write_frame(3 * k, &walking(k), &bond_names).unwrap();
+    }
+}
+
+/// A file continued after a kill — from a checkpoint older than its last frame, or with half a
+/// frame written past it — ends with the bytes of one written without a break, wherever the
+/// kill fell relative to the index's moves (it grows at 17, 34, 68 … frames of 15 chunks).
+#[test]
+fn resumed_files_have_the_bytes_of_an_unbroken_one() {
+    let whole = tmp("unbroken");
+    let mut w = GsdWriter::create(&whole, "t").unwrap();
+    write_walking(&mut w, 0..120);
+    drop(w);
+    let expected = std::fs::read(&whole).unwrap();
+    let path = tmp("resumed-bytes");
+    for (written, keep) in [(0, 0), (3, 0), (5, 5), (20, 17), (18, 18), (40, 33), (70, 68), (119, 77), (120, 120)] {
+        let mut w = GsdWriter::create(&path, "t").unwrap();
+        write_walking(&mut w, 0..written);
+        drop(w);
+        let mut w = GsdWriter::append_keeping(&path, keep).unwrap();
+        write_walking(&mut w, keep..120);
+        drop(w);
+        assert!(std::fs::read(&path).unwrap() == expected, "written {written}, kept {keep}: the bytes differ");
+    }
+    // Killed in the middle of frame 30: its data are in the file, the header does not count it.
+    let mut w = GsdWriter::create(&path, "t").unwrap();
+    write_walking(&mut w, 0..30);
+    drop(w);
+    let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+    std::io::Write::write_all(&mut f, &[7u8; 300]).unwrap();
+    drop(f);
+    let mut w = GsdWriter::append(&path).unwrap();
+    write_walking(&mut w, 30..120);
+    drop(w);
+    assert!(std::fs::read(&path).unwrap() == expected, "continued after half a frame: the bytes differ");
+    for p in [whole, path] {
+        std::fs::remove_file(p).unwrap();
+    }
+}

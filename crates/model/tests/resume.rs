@@ -3,7 +3,6 @@
 
 mod common;
 
-use biofilm_engine::gsd::GsdReader;
 use biofilm_model::config::Config;
 use biofilm_model::runner;
 use std::path::Path;
@@ -23,23 +22,6 @@ fn config() -> Config {
     c
 }
 
-fn frames(path: &Path) -> Vec<Vec<u8>> {
-    let r = GsdReader::open(path).unwrap();
-    (0..r.frames())
-        .flat_map(|f| {
-            [
-                "configuration/step",
-                "particles/position",
-                "particles/velocity",
-                "particles/image",
-                "bonds/group",
-                "bonds/typeid",
-            ]
-            .map(|name| r.read_chunk(f, name).unwrap().expect("chunk").3)
-        })
-        .collect()
-}
-
 #[test]
 fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     let dir = common::fresh("resume-test");
@@ -51,10 +33,9 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one() {
     assert!(runner::run(&c, &b, false, Some(1137), &mut quiet).unwrap().is_none());
     refuses_a_damaged_checkpoint(&c, &b);
     let resumed = runner::run(&c, &b, true, None, &mut quiet).unwrap().expect("finished");
-    for f in ["timeseries.csv", "events.csv"] {
-        assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f} differs");
+    for f in ["timeseries.csv", "events.csv", "trajectory.gsd"] {
+        assert!(std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(), "{f} differs");
     }
-    assert_eq!(frames(&a.join("trajectory.gsd")), frames(&b.join("trajectory.gsd")));
     assert!(full.events_created > 0);
     assert_eq!((full.steady.n_pp.mean, full.steady.n_pb.mean), (resumed.steady.n_pp.mean, resumed.steady.n_pb.mean));
     // A finished directory is not overwritten by a new run.
