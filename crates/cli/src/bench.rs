@@ -67,6 +67,10 @@ pub struct BenchArgs {
     /// Steady Lees–Edwards shear rate γ̇ (1/τ0; solvent and polymer only; 0 = no shear).
     #[arg(long, default_value_t = 0.0)]
     shear: f64,
+    /// Time step (τ0). Throughput per step barely depends on it, time to solution does: a
+    /// longer step is fewer steps per τ0 (and more neighbour-list rebuilds per step).
+    #[arg(long, default_value_t = 0.01)]
+    dt: f64,
 }
 
 #[derive(Serialize)]
@@ -75,6 +79,7 @@ struct BenchResult {
     n_beads: usize,
     box_l: f64,
     steps: u64,
+    dt: f64,
     threads: usize,
     shear_rate: f64,
     wall_s: f64,
@@ -116,7 +121,7 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
         Shear::None
     };
     let settings =
-        Settings { dt: 0.01, seed, threads, skin, bonded_pairs_interact, sort_every, shear, ..Settings::default() };
+        Settings { dt: args.dt, seed, threads, skin, bonded_pairs_interact, sort_every, shear, ..Settings::default() };
     Ok(Simulation::new(sys, dpd, settings)?)
 }
 
@@ -171,6 +176,7 @@ fn time_biofilm(args: &BenchArgs) -> Result<()> {
     config.run.seed = args.seed;
     config.run.threads = args.threads;
     config.run.skin = args.skin;
+    config.run.dt = args.dt;
     config.validate()?;
     let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
     let mut tally = Tally::default();
@@ -206,6 +212,7 @@ fn report(
         n_beads: n,
         box_l: args.box_l,
         steps: args.steps,
+        dt: args.dt,
         threads: args.threads,
         shear_rate: args.shear,
         wall_s: wall,

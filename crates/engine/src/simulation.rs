@@ -171,6 +171,21 @@ pub struct Simulation {
     kernels: Kernels,
 }
 
+/// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
+/// velocities when λ ≠ ½ (Groot–Warren), else the current ones.
+fn pair_inputs<'a>(sys: &'a System, settings: &Settings, predicted: &'a [[f64; 3]], step: u64) -> PairInputs<'a> {
+    PairInputs {
+        bx: &sys.bx,
+        pos: &sys.particles.pos,
+        vel: if settings.lambda != 0.5 { predicted } else { &sys.particles.vel },
+        kind: &sys.particles.kind,
+        tag: &sys.particles.tag,
+        step,
+        seed: settings.seed,
+        dt: settings.dt,
+    }
+}
+
 impl Simulation {
     /// Prepares `system` for integration and evaluates the forces of step 0.
     pub fn new(system: System, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
@@ -288,19 +303,8 @@ impl Simulation {
             neighbour_s.push((level, best_of_three(&mut || self.rebuild_with(false))));
         }
         self.nl.set_rebuilds(rebuilds);
-        let sys = &self.system;
-        let mut scratch = vec![[0.0; 3]; sys.particles.len()];
-        let vel = if self.settings.lambda != 0.5 { &self.predicted } else { &sys.particles.vel };
-        let inputs = PairInputs {
-            bx: &sys.bx,
-            pos: &sys.particles.pos,
-            vel,
-            kind: &sys.particles.kind,
-            tag: &sys.particles.tag,
-            step: self.step,
-            seed: self.settings.seed,
-            dt: self.settings.dt,
-        };
+        let mut scratch = vec![[0.0; 3]; self.system.particles.len()];
+        let inputs = pair_inputs(&self.system, &self.settings, &self.predicted, self.step);
         let pair_s: Vec<(Simd, f64)> = cpu::available()
             .into_iter()
             .map(|level| {
@@ -649,17 +653,7 @@ impl Simulation {
         let sys = &mut self.system;
         let mut force = std::mem::take(&mut sys.particles.force);
         force.par_iter_mut().with_min_len(4096).for_each(|f| *f = [0.0; 3]);
-        let vel = if self.settings.lambda != 0.5 { &self.predicted } else { &sys.particles.vel };
-        let inputs = PairInputs {
-            bx: &sys.bx,
-            pos: &sys.particles.pos,
-            vel,
-            kind: &sys.particles.kind,
-            tag: &sys.particles.tag,
-            step: self.step,
-            seed: self.settings.seed,
-            dt: self.settings.dt,
-        };
+        let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step);
         let pair = self.dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
         let bonds = sys.bonds.compute(&sys.bx, &sys.particles, &mut force);
         sys.particles.force = force;
