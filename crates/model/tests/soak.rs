@@ -5,7 +5,10 @@
 //! unchanged and the crosslink count equal to the events' running balance — and the mean
 //! kinetic temperature at kBT. `soak_default_biofilm_briefly` runs 2 000 steps in the suite;
 //! `soak_default_biofilm` (ignored) runs 10^6 (`BIOFILM_SOAK_STEPS` changes that):
-//! `cargo test --release -p biofilm-model --test soak -- --ignored --nocapture`.
+//! `cargo test --release -p biofilm-model --test soak -- --ignored --nocapture`. It fails today:
+//! the shells leak slowly (README, "Known problem"). `BIOFILM_SOAK_COUNT_LEAKS=1` counts the
+//! beads inside the bacteria instead of stopping at the first, to check every other invariant
+//! over the whole run and measure the leak.
 
 mod common;
 
@@ -24,6 +27,8 @@ use biofilm_model::run_loop::{Operation, RunLoop, RunState, StepBudget, Trigger}
 struct Record {
     temperatures: Vec<f64>,
     largest_momentum: f64,
+    /// Beads inside the bacteria at each check, when counted rather than refused.
+    inside: Vec<(u64, usize)>,
 }
 
 /// Checks the invariants after every kinetics window and records the temperature.
@@ -32,6 +37,7 @@ struct Invariants<'r> {
     backbone: usize,
     balance: i64,
     momentum_scale: f64,
+    count_leaks: bool,
     record: &'r mut Record,
 }
 
@@ -56,7 +62,11 @@ impl Operation for Invariants<'_> {
         if size > self.momentum_scale {
             bail!("step {k}: total momentum {m:?}, above {:e}", self.momentum_scale);
         }
-        common::no_bead_inside_the_bacteria(bio).map_err(|e| anyhow::anyhow!("step {k}: {e}"))?;
+        if self.count_leaks {
+            self.record.inside.push((k, common::beads_inside_the_bacteria(bio).0.len()));
+        } else {
+            common::no_bead_inside_the_bacteria(bio).map_err(|e| anyhow::anyhow!("step {k}: {e}"))?;
+        }
         common::check_invariants(bio).map_err(|e| anyhow::anyhow!("step {k}: {e}"))?;
         let backbone = sys.bonds.list().iter().filter(|b| b.kind == bond_types::BACKBONE).count();
         if backbone != self.backbone {
@@ -80,7 +90,10 @@ impl Operation for Invariants<'_> {
         }
         self.record.temperatures.push(kinetic_temperature(sys));
         if k.is_multiple_of(100_000) {
-            eprintln!("step {k}: invariants hold; N_pp {n_pp}, N_pb {n_pb}, |P| {size:e}");
+            let inside = self.record.inside.last().map_or(0, |x| x.1);
+            eprintln!(
+                "step {k}: invariants hold; N_pp {n_pp}, N_pb {n_pb}, |P| {size:e}, beads inside the bacteria {inside}"
+            );
         }
         Ok(())
     }
@@ -103,6 +116,7 @@ fn soak(steps: u64) -> (Vec<f64>, f64, usize) {
         // Round-off in the sums of N forces a step, growing as a random walk: far above it,
         // far below the momentum of a single bead (~1).
         momentum_scale: 1e-9 * beads as f64 + m0,
+        count_leaks: std::env::var_os("BIOFILM_SOAK_COUNT_LEAKS").is_some(),
         record: &mut record,
     };
     let mut run = RunLoop::new(RunState::new(bio)).with(CrosslinkUpdater::new(&config).unwrap()).with(invariants);

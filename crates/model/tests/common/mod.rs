@@ -79,14 +79,14 @@ fn axes(bio: &Biofilm) -> Vec<([f64; 3], [f64; 3])> {
         .collect()
 }
 
-/// Checks that no solvent or polymer bead is inside a bacterium (deeper than half a bead spacing
-/// below the shell surface); the number of beads checked.
-pub fn no_bead_inside_the_bacteria(bio: &Biofilm) -> Result<usize, String> {
+/// The solvent and polymer beads inside a bacterium (deeper than half a bead spacing below the
+/// shell surface): (tag, type, distance from the axis) each; and the number of beads checked.
+pub fn beads_inside_the_bacteria(bio: &Biofilm) -> (Vec<(u32, u16, f64)>, usize) {
     let b = &bio.config.bacteria;
     let (rad, h) = (b.radius, 0.5 * b.length);
     let sys = &bio.sim.system;
     let p = &sys.particles;
-    let mut checked = 0;
+    let (mut inside, mut checked) = (Vec::new(), 0);
     for (com, u) in axes(bio) {
         for i in 0..p.len() {
             if p.kind[i] != types::SOLVENT && p.kind[i] != types::POLYMER {
@@ -96,14 +96,23 @@ pub fn no_bead_inside_the_bacteria(bio: &Biofilm) -> Result<usize, String> {
             let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-h, h);
             let e: f64 = (0..3).map(|k| (d[k] - t * u[k]).powi(2)).sum::<f64>().sqrt();
             if e <= rad - 0.5 {
-                return Err(format!(
-                    "{} bead {} at {e:.3} from the axis of a bacterium of radius {rad}",
-                    ["solvent", "polymer"][p.kind[i] as usize],
-                    p.tag[i]
-                ));
+                inside.push((p.tag[i], p.kind[i], e));
             }
             checked += 1;
         }
     }
-    Ok(checked)
+    (inside, checked)
+}
+
+/// Checks that no solvent or polymer bead is inside a bacterium; the number of beads checked.
+pub fn no_bead_inside_the_bacteria(bio: &Biofilm) -> Result<usize, String> {
+    let (inside, checked) = beads_inside_the_bacteria(bio);
+    match inside.first() {
+        None => Ok(checked),
+        Some(&(tag, kind, e)) => Err(format!(
+            "{} bead {tag} at {e:.3} from the axis of a bacterium of radius {}",
+            ["solvent", "polymer"][kind as usize],
+            bio.config.bacteria.radius
+        )),
+    }
 }
