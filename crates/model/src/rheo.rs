@@ -540,7 +540,7 @@ pub fn prepare(config: &Config, protocol: &Protocol, out: &Path) -> Result<bool>
         return Ok(true);
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_version(out)?;
+    write_version(out, None)?;
     for (name, text) in &files {
         write_atomic(&out.join(name), text)?;
     }

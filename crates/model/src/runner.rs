@@ -45,21 +45,13 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     Ok(())
 }
 
-/// Writes `dir/version.json`: the program and version that made an output directory.
-pub fn write_version(dir: &Path) -> Result<()> {
-    write_version_with(dir, serde_json::Value::Null)
-}
-
-/// [`write_version`] with the SIMD paths a run's kernels chose (and their timings) and the CPU
-/// they were chosen on, under `kernels` and `cpu`.
-pub fn write_run_version(dir: &Path, kernels: &biofilm_engine::cpu::Kernels) -> Result<()> {
-    write_version_with(dir, serde_json::to_value(kernels)?)
-}
-
-fn write_version_with(dir: &Path, kernels: serde_json::Value) -> Result<()> {
+/// Writes `dir/version.json`: the program and version that made an output directory; for a run,
+/// also the SIMD paths its kernels chose (with their timings) and the CPU they were chosen on,
+/// under `kernels` and `cpu`.
+pub fn write_version(dir: &Path, kernels: Option<&biofilm_engine::cpu::Kernels>) -> Result<()> {
     let mut v = serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") });
-    if !kernels.is_null() {
-        v["kernels"] = kernels;
+    if let Some(k) = kernels {
+        v["kernels"] = serde_json::to_value(k)?;
         v["cpu"] = cpu_model().into();
     }
     write_atomic(&dir.join("version.json"), &serde_json::to_string_pretty(&v)?)
@@ -290,7 +282,7 @@ pub fn run(
         None => RunState::new(Biofilm::new(config, built)?),
     };
     // The kernels of this session (a resumed one times them again, on its own machine).
-    write_run_version(out, state.bio.sim.kernels())?;
+    write_version(out, Some(state.bio.sim.kernels()))?;
     let mut run = RunLoop::new(state)
         .with(CrosslinkUpdater::new(config)?)
         .with(EventsWriter::open(&events, config, saved("events").as_ref())?)

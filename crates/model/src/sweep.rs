@@ -400,7 +400,7 @@ pub fn prepare(sweep: &Sweep, out: &Path) -> Result<()> {
     }
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("base.toml"), &base)?;
-    runner::write_version(out)?;
+    runner::write_version(out, None)?;
     write_atomic(&spec_path, &spec)
 }
 
