@@ -196,16 +196,36 @@ impl Simulation {
     /// run split into phases must carry its step count across them).
     pub fn new_at(system: System, dpd: DpdForce, settings: Settings, step: u64) -> Result<Self, EngineError> {
         let mut sim = Self::assemble(system, dpd, settings, step)?;
-        let pool = sim.pool.clone();
-        pool.install(|| {
-            for b in &sim.system.bodies {
-                b.place_members(&sim.system.bx, &mut sim.system.particles);
-            }
-            sim.rebuild();
-            sim.compute_forces(true);
-            sim.choose_kernels();
-        });
+        sim.start(true);
         Ok(sim)
+    }
+
+    /// This simulation's system started again at step 0 under another pair force and settings,
+    /// as [`Self::new`] would start it, but keeping the SIMD paths this one chose (the system is
+    /// the same, so timing them again would only cost time). For a model that settles its
+    /// system under other forces before the run proper.
+    pub fn restart(self, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
+        let kernels = self.kernels;
+        let mut sim = Self::assemble(self.system, dpd, settings, 0)?;
+        sim.kernels = kernels;
+        sim.start(false);
+        Ok(sim)
+    }
+
+    /// Places the bodies' beads, builds the list and evaluates the forces of the current step;
+    /// with `time_kernels`, first chooses the SIMD paths by timing them.
+    fn start(&mut self, time_kernels: bool) {
+        let pool = self.pool.clone();
+        pool.install(|| {
+            for b in &self.system.bodies {
+                b.place_members(&self.system.bx, &mut self.system.particles);
+            }
+            self.rebuild();
+            self.compute_forces(true);
+            if time_kernels {
+                self.choose_kernels();
+            }
+        });
     }
 
     /// Checks the inputs and puts the simulation together, without touching the state.

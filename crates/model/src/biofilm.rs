@@ -42,16 +42,15 @@ impl Biofilm {
     pub fn new(config: &Config, built: Built) -> Result<Self, EngineError> {
         let settings = engine_settings(config);
         let settle_steps = (config.run.settle / config.run.dt).round() as u64;
-        let system = if settle_steps > 0 {
+        let sim = if settle_steps > 0 {
             let hardened = builder::pair_force(config, Some(config.run.settle_repulsion))?;
             let settle = Settings { seed: rng_streams::settle(config.run.seed), ..settings.clone() };
             let mut sim = Simulation::new(built.system, hardened, settle)?;
             sim.run(settle_steps)?;
-            sim.into_parts().0
+            sim.restart(built.dpd, settings)?
         } else {
-            built.system
+            Simulation::new(built.system, built.dpd, settings)?
         };
-        let sim = Simulation::new(system, built.dpd, settings)?;
         Ok(Self::with_simulation(config, built.roles, sim))
     }
 
