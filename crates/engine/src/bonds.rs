@@ -1,7 +1,8 @@
 //! Harmonic bonds that can be added and removed between steps at O(1) cost.
 //!
 //! U = K (l − l0)² (the LAMMPS convention, no factor ½; energies in kBT, lengths in rc), so the
-//! force on each end has magnitude 2K |l − l0|. Bonds refer to particles by tag, so they
+//! force on each end has magnitude 2K |l − l0|. A bond type may add a harmonic [`Wall`] that
+//! keeps its bonds shorter than a maximum length. Bonds refer to particles by tag, so they
 //! survive re-sorting of the particle storage.
 
 use crate::error::EngineError;
@@ -50,13 +51,75 @@ impl Hasher for TagPairHasher {
     }
 }
 
-/// Coefficients of one bond type.
+/// Coefficients of one bond type: U(l) = K (l − l0)², plus the wall's energy if it has one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BondType {
     /// Stiffness K in U = K (l − l0)².
     pub k: f64,
     /// Rest length l0.
     pub l0: f64,
+    /// A wall that keeps the bond shorter than `wall.to`, or none.
+    pub wall: Option<Wall>,
+}
+
+/// A one-sided harmonic wall added to a bond so that it hardly ever stretches past `to`:
+/// U_w(l) = ε x² with x = (l − from)/(to − from) for l > from, zero below, so U_w(to) = ε. It
+/// joins the bond smoothly (U_w and its slope vanish at `from`) and, unlike a logarithmic (FENE)
+/// wall, has a bounded stiffness 2ε/(to − from)², which the time step resolves: at ε = 20 kBT
+/// over a width of 0.25 rc that is 640 kBT/rc², ω·dt = 0.25 at dt = 0.01. A bond gets past
+/// `to` with a Boltzmann weight of about exp(−ε), not never.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Wall {
+    /// Length where the wall begins (rc).
+    pub from: f64,
+    /// Length where the wall's energy reaches ε (rc).
+    pub to: f64,
+    /// The wall's energy ε at `to` (kBT).
+    pub energy: f64,
+}
+
+impl Wall {
+    /// Energy and its derivative dU_w/dl at length `l`.
+    fn energy_and_slope(&self, l: f64) -> (f64, f64) {
+        if l <= self.from {
+            return (0.0, 0.0);
+        }
+        let width = self.to - self.from;
+        let x = (l - self.from) / width;
+        (self.energy * x * x, 2.0 * self.energy * x / width)
+    }
+}
+
+impl BondType {
+    /// A harmonic bond U = K (l − l0)².
+    pub fn harmonic(k: f64, l0: f64) -> Self {
+        Self { k, l0, wall: None }
+    }
+
+    /// The same bond with `wall` added.
+    pub fn with_wall(self, wall: Wall) -> Self {
+        Self { wall: Some(wall), ..self }
+    }
+
+    /// Energy U(l) and its derivative dU/dl at length `l` (kBT, kBT/rc).
+    #[inline]
+    pub fn energy_and_slope(&self, l: f64) -> (f64, f64) {
+        let stretch = l - self.l0;
+        let (u, slope) = (self.k * stretch * stretch, 2.0 * self.k * stretch);
+        match &self.wall {
+            None => (u, slope),
+            Some(w) => {
+                let (uw, sw) = w.energy_and_slope(l);
+                (u + uw, slope + sw)
+            }
+        }
+    }
+
+    /// Energy U(l) at length `l` (kBT).
+    pub fn energy(&self, l: f64) -> f64 {
+        self.energy_and_slope(l).0
+    }
 }
 
 /// One bond between two tags, `a < b`.
@@ -101,18 +164,35 @@ impl Bonds {
         Self { per_tag: vec![0; n_particles], ..Default::default() }
     }
 
-    /// Adds a bond type and returns its index. K must be ≥ 0 and l0 ≥ 0.
-    pub fn add_type(&mut self, name: &str, k: f64, l0: f64) -> Result<u16, EngineError> {
+    /// Adds a bond type and returns its index. K must be ≥ 0 and l0 ≥ 0; a wall must begin at
+    /// a length ≥ 0, end beyond it and have a strength ≥ 0.
+    pub fn add_type(&mut self, name: &str, ty: BondType) -> Result<u16, EngineError> {
+        let BondType { k, l0, wall } = ty;
         if !(k >= 0.0 && k.is_finite()) {
             return Err(EngineError::invalid(format!("{name}.k"), k, "a finite stiffness K ≥ 0 (U = K (l − l0)²)"));
         }
         if !(l0 >= 0.0 && l0.is_finite()) {
             return Err(EngineError::invalid(format!("{name}.l0"), l0, "a finite rest length ≥ 0"));
         }
+        if let Some(w) = wall {
+            if !(w.from >= 0.0 && w.from.is_finite()) {
+                return Err(EngineError::invalid(format!("{name}.wall.from"), w.from, "a finite length ≥ 0"));
+            }
+            if !(w.to > w.from && w.to.is_finite()) {
+                return Err(EngineError::invalid(
+                    format!("{name}.wall.to"),
+                    w.to,
+                    format!("a finite length beyond the wall's start {}", w.from),
+                ));
+            }
+            if !(w.energy >= 0.0 && w.energy.is_finite()) {
+                return Err(EngineError::invalid(format!("{name}.wall.energy"), w.energy, "a finite strength ≥ 0"));
+            }
+        }
         if self.types.len() > u16::MAX as usize {
             return Err(EngineError::invalid("bond types", self.types.len() + 1, "at most 65536 bond types"));
         }
-        self.types.push(BondType { k, l0 });
+        self.types.push(ty);
         self.names.push(name.to_owned());
         Ok((self.types.len() - 1) as u16)
     }
@@ -224,10 +304,10 @@ impl Bonds {
                 let (pi, pj) = (p.pos[i], p.pos[j]);
                 let d = bx.minimum_image([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
                 let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                let stretch = l - ty.l0;
-                // F_i = −2K (l − l0) d/l.
-                let s = if l > 0.0 { -2.0 * ty.k * stretch / l } else { 0.0 };
-                BondForce { i: i as u32, j: j as u32, d, s, energy: ty.k * stretch * stretch }
+                let (energy, slope) = ty.energy_and_slope(l);
+                // F_i = −(dU/dl) d/l.
+                let s = if l > 0.0 { -slope / l } else { 0.0 };
+                BondForce { i: i as u32, j: j as u32, d, s, energy }
             })
             .collect();
         for (b, bond) in each.iter().zip(&self.list) {
@@ -271,13 +351,42 @@ mod tests {
     use proptest::prelude::*;
     use std::collections::HashSet;
 
+    /// The wall's slope is the derivative of its energy, it is continuous where it begins and
+    /// leaves the bond alone below, and it reaches ε at its end.
+    #[test]
+    fn the_wall_is_a_smooth_potential_reaching_its_energy_at_its_end() {
+        let wall = Wall { from: 0.75, to: 1.0, energy: 20.0 };
+        let ty = BondType::harmonic(3.0, 0.5).with_wall(wall);
+        let plain = BondType::harmonic(3.0, 0.5);
+        for l in [0.1, 0.5, 0.75] {
+            assert_eq!(ty.energy_and_slope(l), plain.energy_and_slope(l));
+        }
+        let h = 1e-7;
+        for l in [0.75 + 1e-6, 0.8, 0.9, 1.0, 1.2] {
+            let (_, slope) = ty.energy_and_slope(l);
+            let numeric = (ty.energy(l + h) - ty.energy(l - h)) / (2.0 * h);
+            assert!((slope - numeric).abs() <= 1e-6 * slope.abs().max(1.0), "l = {l}: {slope} against {numeric}");
+        }
+        assert!((ty.energy(1.0) - plain.energy(1.0) - 20.0).abs() < 1e-12);
+        // Halfway: ε/4.
+        assert!((ty.energy(0.875) - plain.energy(0.875) - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_bad_wall_is_refused_by_name() {
+        let mut bonds = Bonds::new(2);
+        let bad = BondType::harmonic(3.0, 0.5).with_wall(Wall { from: 1.0, to: 0.9, energy: 2.0 });
+        let e = bonds.add_type("crosslink", bad).unwrap_err().to_string();
+        assert!(e.contains("crosslink.wall.to"), "{e}");
+    }
+
     proptest! {
         /// Random sequences of additions and removals keep the index, the counts and the list
         /// in agreement with a plain set of pairs.
         #[test]
         fn add_remove_bookkeeping(ops in prop::collection::vec((any::<bool>(), 0u32..12, 0u32..12), 1..300)) {
             let mut bonds = Bonds::new(12);
-            bonds.add_type("t", 1.0, 0.5).unwrap();
+            bonds.add_type("t", BondType::harmonic(1.0, 0.5)).unwrap();
             let mut model: HashSet<(u32, u32)> = HashSet::new();
             for (add, a, b) in ops {
                 if add {

@@ -24,7 +24,7 @@ pub mod system;
 pub mod tensor;
 pub mod thermo;
 
-pub use bonds::{Bond, BondType, Bonds};
+pub use bonds::{Bond, BondType, Bonds, Wall};
 pub use dpd::DpdForce;
 pub use error::EngineError;
 pub use particles::{NO_BODY, Particles};

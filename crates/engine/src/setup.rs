@@ -1,5 +1,6 @@
 //! Helpers that place particles: uniform random fluids and random-walk chains.
 
+use crate::bonds::BondType;
 use crate::error::EngineError;
 use crate::system::System;
 use rand::RngExt;
@@ -115,7 +116,7 @@ impl FluidSpec {
         dpd.set_pair(0, 0, self.a, self.gamma)?;
         dpd.set_pair(0, 1, self.a, self.gamma)?;
         dpd.set_pair(1, 1, self.a_pp, self.gamma)?;
-        let backbone = sys.bonds.add_type("backbone", self.bond_k, self.bond_l0)?;
+        let backbone = sys.bonds.add_type("backbone", BondType::harmonic(self.bond_k, self.bond_l0))?;
         let n_chains = (self.polymer_fraction * n_total as f64 / self.chain_length as f64).round() as usize;
         for _ in 0..n_chains {
             add_random_walk_chain(&mut sys, self.chain_length, self.bond_l0, 1, backbone, &mut rng)?;

@@ -7,7 +7,7 @@
 //! floats losslessly (serde_json with `float_roundtrip`, as this workspace builds it).
 //! [`System::from_state`] checks what it reads and names the first bad field.
 
-use crate::bonds::{Bond, Bonds};
+use crate::bonds::{Bond, BondType, Bonds, Wall};
 use crate::error::EngineError;
 use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
@@ -47,7 +47,7 @@ pub struct ParticleState {
     pub body: u32,
 }
 
-/// One bond type: its name and coefficients of U = K (l − l0)².
+/// One bond type: its name, coefficients of U = K (l − l0)² and its wall, if any.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BondTypeState {
@@ -57,6 +57,9 @@ pub struct BondTypeState {
     pub k: f64,
     /// Rest length l0 (rc).
     pub l0: f64,
+    /// The wall that keeps the bond short, if any (absent from the file when none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall: Option<Wall>,
 }
 
 /// A [`System`] as plain data.
@@ -129,7 +132,7 @@ impl System {
                 .types()
                 .iter()
                 .zip(self.bonds.type_names())
-                .map(|(t, name)| BondTypeState { name: name.clone(), k: t.k, l0: t.l0 })
+                .map(|(t, name)| BondTypeState { name: name.clone(), k: t.k, l0: t.l0, wall: t.wall })
                 .collect(),
             bonds: self.bonds.list().to_vec(),
             bodies: self.bodies.clone(),
@@ -219,7 +222,7 @@ impl System {
         }
         let mut list = Bonds::new(n);
         for t in &bond_types {
-            list.add_type(&t.name, t.k, t.l0)?;
+            list.add_type(&t.name, BondType { k: t.k, l0: t.l0, wall: t.wall })?;
         }
         for (s, bond) in bonds.iter().enumerate() {
             for (end, tag) in [("a", bond.a), ("b", bond.b)] {

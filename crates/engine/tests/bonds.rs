@@ -5,7 +5,7 @@ mod common;
 
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::thermo::total_momentum;
-use biofilm_engine::{ParticleType, Settings, Simulation};
+use biofilm_engine::{BondType, ParticleType, Settings, Simulation};
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 
@@ -47,7 +47,7 @@ fn bond_energy_is_canonical_in_a_dpd_bath() {
         }
     }
     dpd = wider;
-    let bond = sys.bonds.add_type("dimer", k, l0).unwrap();
+    let bond = sys.bonds.add_type("dimer", BondType::harmonic(k, l0)).unwrap();
     let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(8);
     for _ in 0..300 {
         let r: [f64; 3] = std::array::from_fn(|_| rng.random::<f64>() * 8.0);
@@ -99,7 +99,7 @@ proptest! {
     fn bonds_added_and_removed_while_running(seed in 0u64..1000, ops in prop::collection::vec((any::<bool>(), 0u32..700), 5..25)) {
         let (sys, dpd) = FluidSpec::polymer(6.0, seed).build().unwrap();
         let mut sys = sys;
-        let xl = sys.bonds.add_type("crosslink", 30.0, 0.5).unwrap();
+        let xl = sys.bonds.add_type("crosslink", BondType::harmonic(30.0, 0.5)).unwrap();
         let mut sim = Simulation::new(sys, dpd, Settings { dt: 0.01, seed, bonded_pairs_interact: false, ..Settings::default() }).unwrap();
         sim.run(50).unwrap();
         let p0 = total_momentum(&sim.system);

@@ -4,7 +4,7 @@
 mod common;
 
 use biofilm_engine::setup::FluidSpec;
-use biofilm_engine::{DpdForce, EngineError, ParticleType, PeriodicBox, Settings, Simulation, System};
+use biofilm_engine::{BondType, DpdForce, EngineError, ParticleType, PeriodicBox, Settings, Simulation, System};
 
 fn message(e: EngineError) -> String {
     e.to_string()
@@ -76,7 +76,7 @@ fn bad_mass_threads_lambda_and_bond_constants_are_refused() {
     let m = message(solvent_with(Settings { lambda: 1.5, ..Settings::default() }).err().unwrap());
     assert!(m.contains("`lambda`") && m.contains("[0, 1]"), "{m}");
     let (mut sys, _) = FluidSpec::solvent(5.0, 1).build().unwrap();
-    let m = message(sys.bonds.add_type("crosslink", -3.0, 0.5).unwrap_err());
+    let m = message(sys.bonds.add_type("crosslink", BondType::harmonic(-3.0, 0.5)).unwrap_err());
     assert!(m.contains("crosslink.k"), "{m}");
     let m = message(sys.bonds.add(3, 3, 0).unwrap_err());
     assert!(m.contains("two different tags"), "{m}");

@@ -6,7 +6,7 @@ mod common;
 
 use biofilm_engine::gsd::{GsdReader, GsdWriter};
 use biofilm_engine::setup::FluidSpec;
-use biofilm_engine::{ParticleType, PeriodicBox, Settings, Simulation, System};
+use biofilm_engine::{BondType, ParticleType, PeriodicBox, Settings, Simulation, System};
 use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 
@@ -271,8 +271,8 @@ fn tiny() -> System {
     let bx = PeriodicBox::cubic(3.0, 2.0).unwrap();
     let types = vec![ParticleType { name: "A".into(), mass: 1.0 }, ParticleType { name: "Bead".into(), mass: 2.5 }];
     let mut sys = System::new(bx, types).unwrap();
-    let kind = sys.bonds.add_type("b", 1.0, 0.5).unwrap();
-    sys.bonds.add_type("other", 1.0, 0.5).unwrap();
+    let kind = sys.bonds.add_type("b", BondType::harmonic(1.0, 0.5)).unwrap();
+    sys.bonds.add_type("other", BondType::harmonic(1.0, 0.5)).unwrap();
     for k in 0..4u32 {
         sys.add_particle([0.5 + 0.6 * k as f64, 1.0, 2.9], (k % 2) as u16).unwrap();
         if k > 0 {

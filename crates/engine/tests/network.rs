@@ -8,7 +8,7 @@ mod common;
 use biofilm_analysis::rheology::{CycleModuli, cycle_moduli};
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
-use biofilm_engine::{Settings, Simulation, System};
+use biofilm_engine::{BondType, Settings, Simulation, System};
 
 const CHAIN: u32 = 16;
 const LINKS: usize = 300;
@@ -43,7 +43,7 @@ fn can_link(sys: &System, used: &[bool], a: u32, b: u32) -> bool {
 fn network(crosslinked: bool) -> (System, biofilm_engine::DpdForce, Vec<bool>, f64) {
     let spec = FluidSpec { polymer_fraction: 1.0, chain_length: CHAIN as usize, ..FluidSpec::solvent(8.0, 31) };
     let (mut sys, dpd) = spec.build().unwrap();
-    let crosslink = sys.bonds.add_type("crosslink", 30.0, 0.5).unwrap();
+    let crosslink = sys.bonds.add_type("crosslink", BondType::harmonic(30.0, 0.5)).unwrap();
     let n = sys.particles.len() as u32;
     let mut used = vec![false; n as usize];
     let mut links = 0;

@@ -3,7 +3,7 @@
 
 use crate::config::Config;
 use biofilm_engine::setup::spherocylinder_shell;
-use biofilm_engine::{DpdForce, EngineError, ParticleType, PeriodicBox, System};
+use biofilm_engine::{BondType, DpdForce, EngineError, ParticleType, PeriodicBox, System};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -227,9 +227,9 @@ pub fn build_reporting(config: &Config, progress: &mut dyn FnMut(usize, usize)) 
     let mut sys = System::new(bx, names.iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect())?;
     let dpd = pair_force(config, None)?;
     let x = &config.crosslinks;
-    sys.bonds.add_type(bond_types::NAMES[0], config.polymers.bond_k, config.polymers.bond_l0)?;
-    sys.bonds.add_type(bond_types::NAMES[1], x.k, x.l0)?;
-    sys.bonds.add_type(bond_types::NAMES[2], x.k, x.l0)?;
+    sys.bonds.add_type(bond_types::NAMES[0], BondType::harmonic(config.polymers.bond_k, config.polymers.bond_l0))?;
+    sys.bonds.add_type(bond_types::NAMES[1], x.bond_type())?;
+    sys.bonds.add_type(bond_types::NAMES[2], x.bond_type())?;
 
     // Bacteria: random centres and axes, rejecting overlaps (axis segments closer than
     // 2R + 1, a bead's clearance on each side).

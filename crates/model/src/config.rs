@@ -3,6 +3,7 @@
 //!
 //! Units: lengths in rc, energies in kBT, times in τ0. Harmonic bonds use U = K (l − l0)².
 
+use biofilm_engine::{BondType, Wall};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -100,6 +101,24 @@ pub enum Scheme {
     Ssa,
 }
 
+/// The crosslink's bond potential.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CrosslinkBond {
+    /// The paper's: U = K (l − l_CL)², and a crosslink longer than R_max breaks at the next
+    /// update. Nothing forms beyond r_max, so these forced breaks have no reverse and the
+    /// kinetics leaves detailed balance wherever crosslinks reach R_max.
+    Harmonic,
+    /// Ours: the harmonic bond plus a stiff harmonic wall (`biofilm_engine::Wall`,
+    /// U_w = ε x², x = (l − wall_from)/(R_max − wall_from), ε at R_max) that keeps crosslinks
+    /// short of R_max but for a Boltzmann weight of about e^−ε, with creation over the whole range
+    /// [0, R_max] and the rate law's U_bs the full bond energy: every event has its reverse, and a
+    /// crosslink's stationary length distribution is the Boltzmann one of the extended
+    /// Hamiltonian. The rare crosslink that still passes R_max breaks as with `harmonic`, and is
+    /// counted as forced.
+    Confined,
+}
+
 /// Crosslinks and their kinetics.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -122,8 +141,16 @@ pub struct Crosslinks {
     pub r_min: f64,
     /// Largest distance at which a crosslink can form (rc).
     pub r_max: f64,
-    /// A crosslink stretched beyond this length (R_max, rc) breaks at the next update.
+    /// R_max (rc): a crosslink stretched beyond it breaks at the next update (a forced break).
+    /// With the `confined` bond, where its wall reaches `wall_energy`.
     pub r_break: f64,
+    /// The crosslink's bond: the paper's `harmonic` one with forced breaks past R_max, or
+    /// `confined`, which keeps detailed balance.
+    pub bond: CrosslinkBond,
+    /// `confined` bond: where its wall begins (rc).
+    pub wall_from: f64,
+    /// `confined` bond: the wall's energy ε at R_max (kBT).
+    pub wall_energy: f64,
     /// Kinetic scheme.
     pub scheme: Scheme,
     /// `paper` scheme: events per window.
@@ -217,6 +244,20 @@ impl Default for Polymers {
     }
 }
 
+impl Crosslinks {
+    /// The crosslink's bond as the engine computes it: the one place its energy is defined, for
+    /// the dynamics and for the rate law alike.
+    pub fn bond_type(&self) -> BondType {
+        let harmonic = BondType::harmonic(self.k, self.l0);
+        match self.bond {
+            CrosslinkBond::Harmonic => harmonic,
+            CrosslinkBond::Confined => {
+                harmonic.with_wall(Wall { from: self.wall_from, to: self.r_break, energy: self.wall_energy })
+            }
+        }
+    }
+}
+
 impl Default for Crosslinks {
     fn default() -> Self {
         Self {
@@ -229,6 +270,12 @@ impl Default for Crosslinks {
             r_min: 0.0,
             r_max: 1.0,
             r_break: 1.0,
+            bond: CrosslinkBond::Harmonic,
+            // Ours: the wall takes the outer half of the range between l_CL and R_max and
+            // reaches 20 kBT at R_max, so a crosslink gets there with a weight of about e^−20,
+            // while its stiffness 2ε/0.25² = 640 kBT/rc² keeps ω·dt = 0.25 at dt = 0.01.
+            wall_from: 0.75,
+            wall_energy: 20.0,
             scheme: Scheme::Ssa,
             events_per_window: 1,
             // Ours: fast enough that the default system reaches a steady crosslink population
@@ -479,6 +526,33 @@ impl Config {
             return Err(invalid("crosslinks.r_max", x.r_max, format!("a finite distance above r_min = {}", x.r_min)));
         }
         positive("crosslinks.r_break", x.r_break)?;
+        if x.bond == CrosslinkBond::Confined {
+            if x.r_min != 0.0 {
+                return Err(invalid(
+                    "crosslinks.r_min",
+                    x.r_min,
+                    "0 with bond = \"confined\" (creation must reach every length a crosslink can take)",
+                ));
+            }
+            if x.r_max != x.r_break {
+                return Err(invalid(
+                    "crosslinks.r_max",
+                    x.r_max,
+                    format!(
+                        "r_break = {} with bond = \"confined\" (creation must reach every length a crosslink can take)",
+                        x.r_break
+                    ),
+                ));
+            }
+            if !(x.wall_from >= 0.0 && x.wall_from < x.r_break) {
+                return Err(invalid(
+                    "crosslinks.wall_from",
+                    x.wall_from,
+                    format!("a length in [0, r_break = {}) where the wall begins", x.r_break),
+                ));
+            }
+            positive("crosslinks.wall_energy", x.wall_energy)?;
+        }
         let range = 1.0 + self.run.skin;
         if x.r_max > range {
             return Err(invalid(
@@ -602,7 +676,7 @@ impl Config {
             ),
             (
                 "crosslinks",
-                "Reversible crosslinks: creation λc = exp(−E_a), breakage λb = exp(−(E_a − U_bs(l))), U_bs = K (l − l0)² − E_e.",
+                "Reversible crosslinks: creation λc = exp(−E_a), breakage λb = exp(−(E_a − U_bs(l))), U_bs = U(l) − E_e with U the bond energy K (l − l0)² (plus the wall of a confined bond).",
                 vec![
                     ("k", self.crosslinks.k.into(), "crosslink stiffness K_CL (kBT/rc²)"),
                     ("l0", self.crosslinks.l0.into(), "crosslink rest length l_CL (rc)"),
@@ -623,7 +697,21 @@ impl Config {
                     (
                         "r_break",
                         self.crosslinks.r_break.into(),
-                        "R_max: crosslinks longer than this break at the next update (rc)",
+                        "R_max (rc): crosslinks longer than this break at the next update; with the confined bond, where its wall reaches wall_energy",
+                    ),
+                    (
+                        "bond",
+                        toml::Value::String(match self.crosslinks.bond {
+                            CrosslinkBond::Harmonic => "harmonic".into(),
+                            CrosslinkBond::Confined => "confined".into(),
+                        }),
+                        "\"harmonic\" (the paper's: U = K (l − l0)², forced breaks past r_break, which have no reverse) or \"confined\" (ours: plus a wall U_w = ε x², x = (l − wall_from)/(r_break − wall_from), that keeps crosslinks short of r_break but for a weight of about exp(−ε); needs r_min = 0 and r_max = r_break; keeps detailed balance)",
+                    ),
+                    ("wall_from", self.crosslinks.wall_from.into(), "confined bond: where the wall begins (rc)"),
+                    (
+                        "wall_energy",
+                        self.crosslinks.wall_energy.into(),
+                        "confined bond: the wall's energy ε at r_break (kBT)",
                     ),
                     (
                         "scheme",
@@ -744,6 +832,11 @@ mod tests {
             ("[crosslinks]\ntau_g = 0.015\n", "crosslinks.tau_g"),
             ("[crosslinks]\nscheme = \"fast\"\n", "scheme"),
             ("[crosslinks]\nr_max = 2.0\n", "crosslinks.r_max"),
+            ("[crosslinks]\nbond = \"confined\"\nr_max = 0.9\n", "crosslinks.r_max"),
+            ("[crosslinks]\nbond = \"confined\"\nr_min = 0.1\n", "crosslinks.r_min"),
+            ("[crosslinks]\nbond = \"confined\"\nwall_from = 1.0\n", "crosslinks.wall_from"),
+            ("[crosslinks]\nbond = \"confined\"\nwall_energy = 0.0\n", "crosslinks.wall_energy"),
+            ("[crosslinks]\nbond = \"fene\"\n", "bond"),
             ("[boxx]\nlength = 8.0\n", "boxx"),
         ];
         for (text, key) in cases {

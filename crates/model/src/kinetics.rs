@@ -21,6 +21,7 @@
 
 use crate::config::{Crosslinks, Scheme};
 use crate::rng_streams;
+use biofilm_engine::BondType;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -98,8 +99,7 @@ pub struct Event {
 /// The rate law.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rates {
-    k: f64,
-    l0: f64,
+    bond: BondType,
     e_pp: f64,
     e_pb: f64,
     e_a: f64,
@@ -108,16 +108,17 @@ pub struct Rates {
 impl Rates {
     /// The rates of a crosslink configuration.
     pub fn new(c: &Crosslinks) -> Self {
-        Self { k: c.k, l0: c.l0, e_pp: c.e_pp, e_pb: c.e_pb, e_a: c.e_a }
+        Self { bond: c.bond_type(), e_pp: c.e_pp, e_pb: c.e_pb, e_a: c.e_a }
     }
 
-    /// Shifted bond energy U_bs(l) = K (l − l_CL)² − E_e of the channel.
+    /// Shifted bond energy U_bs(l) = U(l) − E_e of the channel, with U the energy of the bond
+    /// the dynamics feels: K (l − l_CL)², plus the wall of a confined bond.
     pub fn u_bs(&self, channel: Channel, l: f64) -> f64 {
         let e = match channel {
             Channel::PolymerPolymer => self.e_pp,
             Channel::PolymerBacterium => self.e_pb,
         };
-        self.k * (l - self.l0).powi(2) - e
+        self.bond.energy(l) - e
     }
 
     /// Creation propensity exp(−E_a).

@@ -144,7 +144,7 @@ mod tests {
     use super::*;
     use biofilm_analysis::network;
     use biofilm_engine::gsd::GsdWriter;
-    use biofilm_engine::{ParticleType, PeriodicBox, System};
+    use biofilm_engine::{BondType, ParticleType, PeriodicBox, System};
 
     const L: f64 = 6.0;
 
@@ -155,7 +155,7 @@ mod tests {
         let types = ["S", "P", "B", "BS"].iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect();
         let mut sys = System::new(PeriodicBox::cubic(L, 2.0).unwrap(), types).unwrap();
         for name in bond_kind::NAMES {
-            sys.bonds.add_type(name, 30.0, 0.5).unwrap();
+            sys.bonds.add_type(name, BondType::harmonic(30.0, 0.5)).unwrap();
         }
         for chain in chains {
             let mut prev = None;
@@ -192,7 +192,7 @@ mod tests {
         let types = ["S", "P", "B", "BS"].iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect();
         let mut sys = System::new(PeriodicBox::cubic(L, 2.0).unwrap(), types).unwrap();
         for name in bond_kind::NAMES {
-            sys.bonds.add_type(name, 30.0, 0.5).unwrap();
+            sys.bonds.add_type(name, BondType::harmonic(30.0, 0.5)).unwrap();
         }
         sys.add_particle([1.0, 1.0, 1.0], types::SOLVENT).unwrap();
         let path = std::env::temp_dir().join(format!("biofilm-net-short-box-{}.gsd", std::process::id()));
