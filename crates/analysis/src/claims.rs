@@ -297,6 +297,12 @@ pub fn markdown(a: &SweepAnalysis, finished: usize, runs: usize) -> String {
                         c.delta_chi2, c.f_p_value, c.delta_aic
                     );
                 }
+                if let Some(c) = f.below_one.as_ref().and_then(|b| b.comparison.as_ref().map(|c| (b.n_points, c))) {
+                    s += &format!(
+                        "\nOn the {} points with r < 1 only: Δχ² = {:.2}, F-test p = {:.3}, ΔAIC = {:.2}\n",
+                        c.0, c.1.delta_chi2, c.1.f_p_value, c.1.delta_aic
+                    );
+                }
                 s += &format!("\n![fit](fit-group{i}.png)\n");
             }
             (None, Some(e)) => s += &format!("\nNo fit: {e}\n"),

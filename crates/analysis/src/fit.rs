@@ -295,6 +295,10 @@ pub struct TwoChannelFit {
     pub r0_one: VariantFit,
     /// Free against fixed r0 (absent with `r0_fixed_only`).
     pub comparison: Option<Comparison>,
+    /// The same fit on the points with r < 1 only, when the table has r = 1 points and enough
+    /// others: at r = 1 the r0 = 1 model must give x = 0, so there the comparison mostly
+    /// measures that one point; below 1 it compares the two laws where both can bend.
+    pub below_one: Option<Box<TwoChannelFit>>,
 }
 
 #[derive(Clone, Copy)]
@@ -744,14 +748,29 @@ pub fn fit_two_channel(points: &[Point], opts: &FitOptions) -> Result<TwoChannel
         Comparison {
             delta_chi2,
             f_statistic,
-            f_p_value: FisherSnedecor::new(1.0, (n - 3) as f64).map(|d| d.sf(f_statistic)).unwrap_or(f64::NAN),
+            // An exact free fit (χ² = 0) gives F = ∞, where the distribution's tail is 0 (statrs
+            // refuses it).
+            f_p_value: if f_statistic.is_infinite() {
+                0.0
+            } else if f_statistic.is_nan() {
+                f64::NAN
+            } else {
+                FisherSnedecor::new(1.0, (n - 3) as f64).map(|d| d.sf(f_statistic)).unwrap_or(f64::NAN)
+            },
             lr_p_value: if boundary { 0.5 * lr } else { lr },
             boundary,
             delta_aic: r0_one.aic - free.aic,
             delta_aicc: r0_one.aicc.zip(free.aicc).map(|(a, b)| a - b),
         }
     });
+    let below_one = if !opts.r0_fixed_only && r_max >= R0_FIXED {
+        let rest: Vec<Point> = points.iter().filter(|p| p.r < R0_FIXED).cloned().collect();
+        fit_two_channel(&rest, opts).ok().map(Box::new)
+    } else {
+        None
+    };
     Ok(TwoChannelFit {
+        below_one,
         n_points: obs.len(),
         excluded,
         errors: "stderr_raw from (J^T W J)^-1 with W = 1/x_err^2 (x_err taken as exact); \
@@ -929,6 +948,11 @@ mod tests {
         let c = f.comparison.as_ref().unwrap();
         // Its misfit is mostly the r = 1 points (x = 0.018 and 0.032 against 0 with errors ≈ 0.007).
         assert!(c.boundary && c.delta_chi2 > 8.0 && c.lr_p_value < 0.01 && c.delta_aic > 0.0, "{c:?}");
+        // The same comparison without the r = 1 points: 18 points, the free fit still exact.
+        let below = f.below_one.as_ref().expect("the table has r = 1 points");
+        assert_eq!(below.n_points, 18);
+        assert!(below.below_one.is_none() && below.free_r0.as_ref().unwrap().chi2 < 1e-10);
+        assert!(below.comparison.as_ref().unwrap().delta_chi2 > 0.0);
         // Noiseless data generated at r0 = 1 are recovered by the fixed variant.
         let g = fit_two_channel(&synthetic([3.0, 0.6, 1.0], (4.0, 4.0), None), &no_boot()).unwrap();
         assert!((g.r0_one.parameters[0].value - 3.0).abs() < 1e-7 && (g.r0_one.parameters[1].value - 0.6).abs() < 1e-7);

@@ -1,9 +1,12 @@
 //! Crosslink lifetimes from a log of creations and breakages: right-censored durations, the
 //! Kaplan–Meier survival curve with Greenwood errors, and two mean-lifetime estimators.
 //!
-//! A crosslink lives from its creation to its breakage (by the kinetics or forced). One still
-//! alive when the observation ends is right-censored: we know only that it lived at least that
-//! long. Dropping such crosslinks, or counting them as broken at the end, biases the mean low;
+//! A crosslink lives from its creation to its breakage (by the kinetics or forced), timed on the
+//! clock of the dynamics: from the moment its creation was applied to the bonds to the moment its
+//! breakage was. A kinetics that draws a window's events at times inside the window but applies
+//! them all at its start can make and break a crosslink in one window; the dynamics never saw
+//! it. Such flickers are counted apart and are not lifetimes. One crosslink still alive when the
+//! observation ends is right-censored: we know only that it lived at least that long. Dropping such crosslinks, or counting them as broken at the end, biases the mean low;
 //! the estimators here use them correctly.
 //!
 //! Two means are reported:
@@ -50,8 +53,10 @@ impl EventKind {
 /// order) of channel `channel`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinkEvent {
-    /// Time of the event.
+    /// Time of the event on the kinetics' clock (the log's order).
     pub time: f64,
+    /// Time the event reached the dynamics (at or before `time`): lifetimes are measured on it.
+    pub applied: f64,
     /// Creation or breakage.
     pub kind: EventKind,
     /// Crosslink channel name (e.g. `pp`, `pb`).
@@ -82,6 +87,9 @@ pub struct ChannelLifetimes {
     /// Breaks of crosslinks whose creation is not in the log (created before it began); they
     /// are left out of the lifetimes.
     pub unmatched_breaks: usize,
+    /// Crosslinks created and broken before the dynamics saw them (both applied at the same
+    /// time): left out of the lifetimes.
+    pub flickers: usize,
 }
 
 /// An inconsistent event log.
@@ -113,8 +121,8 @@ pub enum LifetimeError {
     },
 }
 
-/// Splits a time-ordered event log into per-channel crosslink lifetimes; crosslinks alive at
-/// `end` are censored there.
+/// Splits a time-ordered event log into per-channel crosslink lifetimes on the dynamics' clock
+/// (flickers counted apart); crosslinks alive at `end` are censored there.
 pub fn lifetimes_by_channel(
     events: &[LinkEvent],
     end: f64,
@@ -123,6 +131,7 @@ pub fn lifetimes_by_channel(
     // Pair → (channel, index of its lifetime in `out[channel].lifetimes`, creation time).
     let mut alive: HashMap<(String, u32, u32), (usize, f64)> = HashMap::new();
     let mut previous = f64::NEG_INFINITY;
+    let mut flickered: Vec<(String, usize)> = Vec::new();
     for (index, e) in events.iter().enumerate() {
         if e.time < previous || e.time > end {
             return Err(LifetimeError::OutOfOrder { index, time: e.time, previous, end });
@@ -135,13 +144,17 @@ pub fn lifetimes_by_channel(
                 if alive.contains_key(&key) {
                     return Err(LifetimeError::DoubleCreate { index, channel: e.channel.clone(), a: e.a, b: e.b });
                 }
-                alive.insert(key, (set.lifetimes.len(), e.time));
+                alive.insert(key, (set.lifetimes.len(), e.applied));
                 set.lifetimes.push(Lifetime { duration: 0.0, broke: false });
             }
             EventKind::Break | EventKind::Forced => match alive.remove(&key) {
                 Some((k, t0)) => {
-                    set.lifetimes[k] = Lifetime { duration: e.time - t0, broke: true };
+                    set.lifetimes[k] = Lifetime { duration: e.applied - t0, broke: true };
                     set.forced += usize::from(e.kind == EventKind::Forced);
+                    if e.applied == t0 {
+                        set.flickers += 1;
+                        flickered.push((e.channel.clone(), k));
+                    }
                 }
                 None => set.unmatched_breaks += 1,
             },
@@ -149,6 +162,11 @@ pub fn lifetimes_by_channel(
     }
     for ((channel, _, _), (k, t0)) in alive {
         out.get_mut(&channel).expect("created above").lifetimes[k].duration = end - t0;
+    }
+    // Drop the flickers, last index first so that the others keep theirs.
+    flickered.sort_by_key(|f| std::cmp::Reverse(f.1));
+    for (channel, k) in flickered {
+        out.get_mut(&channel).expect("created above").lifetimes.remove(k);
     }
     Ok(out)
 }
@@ -290,7 +308,7 @@ mod tests {
         for i in 0..n as u32 {
             let t0 = rng.random::<f64>() * end;
             let t1 = t0 + exp.sample(&mut rng);
-            let ev = |time, kind| LinkEvent { time, kind, channel: "pp".into(), a: 2 * i, b: 2 * i + 1 };
+            let ev = |time, kind| LinkEvent { time, applied: time, kind, channel: "pp".into(), a: 2 * i, b: 2 * i + 1 };
             events.push(ev(t0, EventKind::Create));
             if t1 <= end {
                 events.push(ev(t1, EventKind::Break));
@@ -388,9 +406,31 @@ mod tests {
         assert_eq!(curve.iter().map(|p| p.breaks).sum::<usize>(), l.iter().filter(|x| x.broke).count());
     }
 
+    /// A window's events happen on the kinetics' clock inside it but reach the dynamics at its
+    /// start: lifetimes run from application to application, and a crosslink made and broken
+    /// inside one window is a flicker, not a lifetime of zero.
+    #[test]
+    fn lifetimes_run_on_the_dynamics_clock_and_flickers_are_apart() {
+        let ev = |time, applied, kind| LinkEvent { time, applied, kind, channel: "pp".into(), a: 1, b: 2 };
+        let log = vec![
+            ev(1.2, 1.0, EventKind::Create),
+            ev(1.7, 1.0, EventKind::Break),
+            ev(2.3, 2.0, EventKind::Create),
+            ev(4.1, 4.0, EventKind::Break),
+            ev(4.5, 4.0, EventKind::Create),
+        ];
+        let pp = &lifetimes_by_channel(&log, 10.0).unwrap()["pp"];
+        assert_eq!(pp.flickers, 1);
+        assert_eq!(
+            pp.lifetimes,
+            vec![Lifetime { duration: 2.0, broke: true }, Lifetime { duration: 6.0, broke: false }]
+        );
+    }
+
     #[test]
     fn pairs_are_matched_in_either_order_per_channel_and_reused() {
-        let ev = |time, kind, channel: &str, a, b| LinkEvent { time, kind, channel: channel.into(), a, b };
+        let ev =
+            |time, kind, channel: &str, a, b| LinkEvent { time, applied: time, kind, channel: channel.into(), a, b };
         let log = vec![
             ev(1.0, EventKind::Create, "pp", 3, 7),
             ev(1.5, EventKind::Create, "pb", 3, 9),

@@ -30,6 +30,8 @@ pub struct ChannelReport {
     pub forced: usize,
     /// Breaks of crosslinks created before the log began (not in the lifetimes).
     pub unmatched_breaks: usize,
+    /// Crosslinks made and broken before the dynamics saw them (not in the lifetimes).
+    pub flickers: usize,
     /// File of the Kaplan–Meier curve, relative to the report.
     pub survival_table: String,
 }
@@ -122,24 +124,28 @@ impl RunReport {
              ± mean/√breaks (the maximum-likelihood mean for a constant breakage rate). Restricted mean: \
              ∫₀^τ S(t) dt of the Kaplan–Meier curve up to the longest observed lifetime τ, which \
              underestimates the mean unless S(τ) is small. Both are close to the sample mean when little is \
-             censored, exponential survival or not; an exponential law would have a median of ln 2 · mean.\n",
+             censored, exponential survival or not; an exponential law would have a median of ln 2 · mean. \
+             Lifetimes run on the dynamics' clock (from the window where a crosslink was applied to the \
+             bonds to the window where its breakage was); flickers, made and broken inside one window, never \
+             reached the dynamics and are counted apart.\n",
             significant(self.lifetimes_end, 6)
         );
         let _ = writeln!(
             w,
-            "| channel | created | broke | censored | forced | mean (exp.) | restricted mean | τ | S(τ) | median | \
-             ln 2 · mean | table |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "| channel | created | broke | censored | forced | flickers | mean (exp.) | restricted mean | τ | S(τ) | \
+             median | ln 2 · mean | table |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for c in &self.lifetimes {
             let l = &c.summary;
             let _ = writeln!(
                 w,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | [{}]({}) |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | [{}]({}) |",
                 c.channel,
                 l.crosslinks,
                 l.breaks,
                 l.censored,
                 c.forced,
+                c.flickers,
                 value_error(l.mean_exponential.value, l.mean_exponential.stderr),
                 value_error(l.restricted_mean.value, l.restricted_mean.stderr),
                 significant(l.restricted_to, 4),
@@ -242,6 +248,7 @@ mod tests {
                 summary: summarize(&l),
                 forced: 0,
                 unmatched_breaks: 2,
+                flickers: 3,
                 survival_table: "survival_pb.csv".into(),
             }],
             network: Some(NetworkReport { step: 6500, time: 65.0, summary: analyze(&net).unwrap(), check: None }),
@@ -253,7 +260,7 @@ mod tests {
             "# Analysis of `/tmp/run`",
             "| n_pp | 112.3 ± 4.6 | 30 |",
             // Total time 4 over 1 break; restricted mean 1 + 0.5·2 with error √(1²·1/(2·1)).
-            "| pb | 2 | 1 | 1 | 0 | 4.0 ± 4.0 | 2.00 ± 0.71 | 3.000 | 0.500 | 1.000 | 2.773 |",
+            "| pb | 2 | 1 | 1 | 0 | 3 | 4.0 ± 4.0 | 2.00 ± 0.71 | 3.000 | 0.500 | 1.000 | 2.773 |",
             "[survival_pb.csv](survival_pb.csv)",
             "2 breaks of crosslinks created before",
             "anchored bacteria (≥ 1 p–b crosslink): 1 of 1",

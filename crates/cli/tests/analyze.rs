@@ -81,8 +81,8 @@ fn analysis_of_a_tiny_run_agrees_with_its_files() {
     assert!(largest["chains"].as_u64().unwrap() <= 6 && largest["bacteria"].as_u64().unwrap() <= 2);
     assert!(s["bridging_chains"].as_u64().unwrap() <= 6);
 
-    // Lifetimes: every creation in events.csv is one crosslink of its channel; the living ones
-    // at the end are censored, and they are the crosslinks of the last frame.
+    // Lifetimes: every creation in events.csv is one crosslink of its channel or a flicker; the
+    // living ones at the end are censored, and they are the crosslinks of the last frame.
     let (_, events) = csv(&run.join("events.csv"));
     let mut censored = 0;
     let channels = a["lifetimes"].as_array().unwrap();
@@ -91,8 +91,10 @@ fn analysis_of_a_tiny_run_agrees_with_its_files() {
         let channel = c["channel"].as_str().unwrap();
         let created = events.iter().filter(|e| e[1] == "Create" && e[2] == channel).count() as u64;
         let summary = &c["summary"];
-        assert_eq!(summary["crosslinks"].as_u64(), Some(created), "{channel}");
-        assert_eq!(summary["breaks"].as_u64().unwrap() + summary["censored"].as_u64().unwrap(), created);
+        // Flickers (made and broken inside one window, never seen by the dynamics) are apart.
+        let lived = summary["crosslinks"].as_u64().unwrap();
+        assert_eq!(lived + c["flickers"].as_u64().unwrap(), created, "{channel}");
+        assert_eq!(summary["breaks"].as_u64().unwrap() + summary["censored"].as_u64().unwrap(), lived);
         censored += summary["censored"].as_u64().unwrap();
         let table = analysis.join(c["survival_table"].as_str().unwrap());
         let (h, curve) = csv(&table);

@@ -90,6 +90,7 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
             summary,
             forced: set.forced,
             unmatched_breaks: set.unmatched_breaks,
+            flickers: set.flickers,
             survival_table: file,
         });
     }
