@@ -77,5 +77,15 @@ fn sweep_analysis_groups_fits_and_reports() {
     }
     let report = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(report.contains("## Group 1: k_cl=30") && report.contains("x(r) falls as r grows"));
+    // A sweep carried without its runs' events.csv (kept only on the machine that ran them)
+    // analyses the same: the lifetimes come from each run's summary.json.
+    for run in std::fs::read_dir(out.join("runs")).unwrap() {
+        std::fs::remove_file(run.unwrap().path().join("events.csv")).unwrap();
+    }
+    let o = biofilm(&["analyze", out.to_str().unwrap(), "--out", dir.join("again").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("again/sweep-analysis.json")).unwrap()).unwrap();
+    assert_eq!(again["groups"], json["groups"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -18,8 +18,10 @@ use crate::kinetics::{Channel, EventKind};
 use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, TimeseriesWriter, TrajectoryWriter};
 use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
 use anyhow::{Context, Result, bail};
+use biofilm_analysis::lifetimes::{self, LifetimeSummary};
 use biofilm_analysis::stats::{EQUILIBRATION_CANDIDATES, Estimate, detect_equilibration, estimate_from, mean_stderr};
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::Path;
 
@@ -206,6 +208,18 @@ pub struct Summary {
     pub events_pp: ChannelEvents,
     /// The events of the p–b channel.
     pub events_pb: ChannelEvents,
+    /// Crosslink lifetimes per channel (`pp`, `pb`), as `biofilm analyze` computes them: kept
+    /// here so that a sweep's runs can be analysed without their `events.csv`.
+    pub lifetimes: BTreeMap<String, RunLifetimes>,
+}
+
+/// The lifetimes of one channel over a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunLifetimes {
+    /// Counts and mean lifetimes (dynamics' clock).
+    pub summary: LifetimeSummary,
+    /// Crosslinks made and broken inside one window, not in the lifetimes.
+    pub flickers: usize,
 }
 
 /// The events of one crosslink channel over a run.
@@ -316,6 +330,11 @@ fn summarise(
 ) -> Result<Summary> {
     let steady = steady_state(out, config.run.equilibration)?;
     let events = events::read(&out.join("events.csv"))?;
+    let last = timeseries::read(&out.join("timeseries.csv"))?.last().map_or(0.0, |r| r.time);
+    let lifetimes = crate::analyze::run_lifetimes(&events, config, last)?
+        .into_iter()
+        .map(|(ch, set)| (ch, RunLifetimes { summary: lifetimes::summarize(&set.lifetimes), flickers: set.flickers }))
+        .collect();
     let count = |kind: EventKind| events.iter().filter(|e| e.kind == kind).count();
     Ok(Summary {
         version: env!("CARGO_PKG_VERSION"),
@@ -330,6 +349,7 @@ fn summarise(
         events_forced: count(EventKind::Forced),
         events_pp: ChannelEvents::of(&events, Channel::PolymerPolymer),
         events_pb: ChannelEvents::of(&events, Channel::PolymerBacterium),
+        lifetimes,
     })
 }
 

@@ -10,7 +10,12 @@ mod sweep;
 pub use run::run_dir;
 pub use sweep::sweep_dir;
 
-use anyhow::Result;
+use crate::config::Config;
+use crate::files::events;
+use crate::operations::CrosslinkUpdater;
+use anyhow::{Context, Result};
+use biofilm_analysis::lifetimes::{self, ChannelLifetimes, LinkEvent};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Analyses `dir` (a sweep when it holds `sweep.toml`, else a run) into `out` (default
@@ -18,4 +23,18 @@ use std::path::{Path, PathBuf};
 pub fn analyze(dir: &Path, out: Option<&Path>) -> Result<PathBuf> {
     let out = out.map_or_else(|| dir.join("analysis"), Path::to_path_buf);
     if dir.join("sweep.toml").exists() { sweep_dir(dir, &out) } else { run_dir(dir, &out) }
+}
+
+/// The crosslink lifetimes per channel of the run of `config` whose events are `events` and
+/// whose last time-series row is at `last_row` (τ0): on the dynamics' clock, censored at the end
+/// of the last window observed ([`CrosslinkUpdater::observation_end`]). The one computation that
+/// `summary.json`, the run analysis and the sweep analysis share.
+pub fn run_lifetimes(
+    events: &[events::Row],
+    config: &Config,
+    last_row: f64,
+) -> Result<BTreeMap<String, ChannelLifetimes>> {
+    let log: Vec<LinkEvent> = events.iter().map(events::Row::link_event).collect();
+    let end = CrosslinkUpdater::observation_end(config, last_row)?;
+    lifetimes::lifetimes_by_channel(&log, end).context("events.csv")
 }

@@ -5,7 +5,7 @@ use crate::files::{events, timeseries, trajectory};
 use crate::operations::CrosslinkUpdater;
 use crate::runner::{steady_state, write_atomic};
 use anyhow::{Context, Result, bail};
-use biofilm_analysis::lifetimes::{self, LinkEvent};
+use biofilm_analysis::lifetimes;
 use biofilm_analysis::network;
 use biofilm_analysis::plot::{self, Series};
 use biofilm_analysis::report::{ChannelReport, Figure, NetworkReport, PlateauRow, RunReport};
@@ -51,9 +51,10 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     .collect::<Vec<_>>();
 
     // Lifetimes.
-    let events: Vec<LinkEvent> = events::read(&dir.join("events.csv"))?.iter().map(events::Row::link_event).collect();
-    let end = CrosslinkUpdater::observation_end(&config, rows.last().map_or(0.0, |r| r.time))?;
-    let by_channel = lifetimes::lifetimes_by_channel(&events, end).context("events.csv")?;
+    let events = events::read(&dir.join("events.csv"))?;
+    let last = rows.last().map_or(0.0, |r| r.time);
+    let end = CrosslinkUpdater::observation_end(&config, last)?;
+    let by_channel = super::run_lifetimes(&events, &config, last)?;
     let mut channels = Vec::new();
     let mut curves = Vec::new();
     let mut references = Vec::new();

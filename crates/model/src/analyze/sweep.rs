@@ -7,14 +7,13 @@
 use crate::config::Config;
 use crate::files::sweep_tables::{PointMeans, Points, quantity};
 use crate::files::{events, scheme_name, timeseries};
-use crate::operations::CrosslinkUpdater;
 use crate::runner::write_atomic;
 use crate::sweep::{self, Sweep};
 use anyhow::{Context, Result};
 use biofilm_analysis::claims::{self, Group, PointRow, SweepAnalysis, X_ERROR_FLOOR};
 use biofilm_analysis::fit::{FitOptions, TwoChannelFit, fit_two_channel, plot_two_channel, two_channel_x};
 use biofilm_analysis::fit_input::FitInput;
-use biofilm_analysis::lifetimes::{self, LinkEvent};
+use biofilm_analysis::lifetimes;
 use biofilm_analysis::plot::{self, ErrorSeries, Series};
 use biofilm_analysis::table::Table;
 use std::fs;
@@ -36,19 +35,38 @@ const INPUT_KEYS: [&str; 8] = [
 type Settings = Vec<(String, String)>;
 
 /// Mean lifetimes per channel (p–p, p–b) of one run with their errors (exponential MLE: observed
-/// time / breaks, error τ/√breaks).
+/// time / breaks, error τ/√breaks): from its `events.csv`, or, where that was not kept (a sweep
+/// carried between machines keeps each run's summary and time series only), from the lifetimes
+/// its `summary.json` recorded by the same computation.
 fn run_lifetimes(run: &Path, config: &Config) -> Result<[Option<(f64, f64)>; 2]> {
-    let events: Vec<LinkEvent> = events::read(&run.join("events.csv"))?.iter().map(events::Row::link_event).collect();
-    let last = timeseries::read(&run.join("timeseries.csv"))?.last().map_or(0.0, |r| r.time);
-    let end = CrosslinkUpdater::observation_end(config, last)?;
-    let by = lifetimes::lifetimes_by_channel(&events, end).context("events.csv")?;
-    let mean = |ch: &str| {
-        by.get(ch).map(|s| lifetimes::summarize(&s.lifetimes)).and_then(|s| {
-            let v = s.mean_exponential;
-            v.value.is_finite().then_some((v.value, v.stderr))
-        })
+    let log = run.join("events.csv");
+    let means: Vec<Option<(f64, f64)>> = if log.exists() {
+        let last = timeseries::read(&run.join("timeseries.csv"))?.last().map_or(0.0, |r| r.time);
+        let by = super::run_lifetimes(&events::read(&log)?, config, last)?;
+        ["pp", "pb"]
+            .iter()
+            .map(|ch| {
+                by.get(*ch).map(|s| lifetimes::summarize(&s.lifetimes).mean_exponential).map(|v| (v.value, v.stderr))
+            })
+            .collect()
+    } else {
+        let path = run.join("summary.json");
+        let text = fs::read_to_string(&path).with_context(|| format!("reading {} (no events.csv)", path.display()))?;
+        let summary: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let lt = summary.get("lifetimes").with_context(|| {
+            format!("{} has no lifetimes and {} is missing: the run predates them", path.display(), log.display())
+        })?;
+        ["pp", "pb"]
+            .iter()
+            .map(|ch| {
+                let m = &lt[*ch]["summary"]["mean_exponential"];
+                m["value"].as_f64().zip(m["stderr"].as_f64())
+            })
+            .collect()
     };
-    Ok([mean("pp"), mean("pb")])
+    let finite = |v: Option<(f64, f64)>| v.filter(|(m, _)| m.is_finite());
+    Ok([finite(means[0]), finite(means[1])])
 }
 
 /// Analyses the sweep in `dir` (collecting its finished runs into its tables first), writing
