@@ -51,7 +51,11 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 /// also the SIMD paths its kernels chose (with their timings) and the CPU they were chosen on,
 /// under `kernels` and `cpu`.
 pub fn write_version(dir: &Path, kernels: Option<&biofilm_engine::cpu::Kernels>) -> Result<()> {
-    let mut v = serde_json::json!({ "program": "biofilm", "version": env!("CARGO_PKG_VERSION") });
+    let mut v = serde_json::json!({
+        "program": "biofilm",
+        "version": env!("CARGO_PKG_VERSION"),
+        "commit": env!("BIOFILM_COMMIT"),
+    });
     if let Some(k) = kernels {
         v["kernels"] = serde_json::to_value(k)?;
         v["cpu"] = cpu_model().into();
