@@ -92,7 +92,8 @@ def sweep(dir_):
     points = {}
     for r in results:
         run = os.path.join(dir_, "runs", "p%04d-r%02d" % (int(r["point"]), int(r["replica"])))
-        points.setdefault(float(r["r"]), []).append(run_table(run))
+        key = (r.get("case", ""), float(r["r"]))
+        points.setdefault(key, []).append(run_table(run))
     return box, chains, linkers, points
 
 
@@ -102,32 +103,38 @@ def fmt(m, e, d=3):
 
 def main(dirs):
     table = {}
-    print("| box | chains | r | x | y | N_pp / linker | N_pb / linker | steady runs | t_steady (τ0) per replica |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| box | chains | case | r | x | y | N_pp / linker | N_pb / linker | steady runs | t_steady (τ0) per replica |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for d in dirs:
         box, chains, linkers, points = sweep(d)
-        for r in sorted(points):
-            runs = points[r]
+        for case, r in sorted(points):
+            runs = points[(case, r)]
             xs = [u["x"][0] for u in runs]
             pp = [u["n_pp"][0] / linkers for u in runs]
             pb = [u["n_pb"][0] / linkers for u in runs]
-            table[(box, r)] = (mean(xs), sem(xs))
+            table[(box, case, r)] = (mean(xs), sem(xs))
             steady = sum(u["steady"] for u in runs)
             ts = ", ".join(f"{u['t_steady']:.0f}" for u in runs)
             print(
-                f"| {box:.2f} | {chains} | {r} | {fmt(mean(xs), sem(xs))} | {fmt(1 - mean(xs), sem(xs))} | "
+                f"| {box:.2f} | {chains} | {case or '–'} | {r} | {fmt(mean(xs), sem(xs))} | {fmt(1 - mean(xs), sem(xs))} | "
                 f"{fmt(mean(pp), sem(pp), 4)} | {fmt(mean(pb), sem(pb), 4)} | {steady}/{len(runs)} | {ts} |"
             )
-    boxes = sorted({b for b, _ in table})
+    # Neighbouring boxes at equal case and r; cases against each other at equal box and r.
     print()
-    print("| r | boxes | Δx | z |")
+    print("| r | compared | Δx | z |")
     print("|---|---|---|---|")
-    for r in sorted({r for _, r in table}):
-        for a, b in zip(boxes, boxes[1:]):
-            if (a, r) in table and (b, r) in table:
-                (xa, ea), (xb, eb) = table[(a, r)], table[(b, r)]
+    keys = sorted(table)
+    for (ba, ca, ra) in keys:
+        for (bb, cb, rb) in keys:
+            same_case_next_box = ca == cb and ra == rb and bb > ba and not any(
+                ca == c and ra == r and ba < b < bb for (b, c, r) in keys
+            )
+            same_box_other_case = ba == bb and ra == rb and ca < cb
+            if same_case_next_box or same_box_other_case:
+                (xa, ea), (xb, eb) = table[(ba, ca, ra)], table[(bb, cb, rb)]
                 e = math.hypot(ea, eb)
-                print(f"| {r} | {a:.2f} → {b:.2f} | {xb - xa:+.3f} | {(xb - xa) / e:+.2f} |")
+                what = f"box {ba:.2f} → {bb:.2f}" if same_case_next_box else f"{ca} → {cb}"
+                print(f"| {ra} | {what} | {xb - xa:+.3f} | {(xb - xa) / e:+.2f} |")
 
 
 if __name__ == "__main__":
