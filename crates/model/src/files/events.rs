@@ -94,12 +94,26 @@ pub fn write_event(w: &mut impl Write, window_start: f64, e: &Event) -> io::Resu
 
 /// Parses the text of an `events.csv`; `path` names it in errors.
 pub fn parse(path: &str, text: &str) -> Result<Vec<Row>, CsvError> {
-    Table::parse(path, text)?.records()
+    records(path, Table::parse(path, text)?)
 }
 
 /// Reads an `events.csv`.
 pub fn read(path: &Path) -> Result<Vec<Row>, CsvError> {
-    Table::read(path)?.records()
+    records(&path.display().to_string(), Table::read(path)?)
+}
+
+/// The typed rows, or an error that says why a log from before the `applied` column cannot do.
+fn records(path: &str, table: Table) -> Result<Vec<Row>, CsvError> {
+    if !table.header.iter().any(|h| h == "applied") && table.header.iter().any(|h| h == "time") {
+        return Err(CsvError::Syntax {
+            path: path.into(),
+            line: 1,
+            message: "no column `applied`: the log predates 2026-12-16, when events began to record the \
+                      window that applied them, which lifetimes on the dynamics' clock need (run it again)"
+                .into(),
+        });
+    }
+    table.records()
 }
 
 #[cfg(test)]
@@ -140,6 +154,13 @@ time,kind,channel,a,b,length,applied
         let events: Vec<LinkEvent> = rows.iter().map(Row::link_event).collect();
         let by = lifetimes_by_channel(&events, 3.0).unwrap();
         assert_eq!((by["pp"].lifetimes[0].duration, by["pb"].forced), (0.5, 1));
+    }
+
+    #[test]
+    fn a_log_without_the_applied_column_says_why_it_cannot_do() {
+        let old = "time,kind,channel,a,b,length\n1.5000,Create,pp,12,345,0.8123\n";
+        let e = parse("run/events.csv", old).unwrap_err().to_string();
+        assert!(e.starts_with("run/events.csv, line 1: no column `applied`: the log predates"), "{e}");
     }
 
     #[test]
