@@ -6,8 +6,9 @@
 //! breakage was. A kinetics that draws a window's events at times inside the window but applies
 //! them all at its start can make and break a crosslink in one window; the dynamics never saw
 //! it. Such flickers are counted apart and are not lifetimes. One crosslink still alive when the
-//! observation ends is right-censored: we know only that it lived at least that long. Dropping such crosslinks, or counting them as broken at the end, biases the mean low;
-//! the estimators here use them correctly.
+//! observation ends is right-censored: we know only that it lived at least that long. Dropping
+//! such crosslinks, or counting them as broken at the end, biases the mean low; the estimators
+//! here use them correctly.
 //!
 //! Two means are reported:
 //! * the exponential maximum-likelihood mean, total observed time / number of breaks, with
@@ -131,7 +132,6 @@ pub fn lifetimes_by_channel(
     // Pair → (channel, index of its lifetime in `out[channel].lifetimes`, creation time).
     let mut alive: HashMap<(String, u32, u32), (usize, f64)> = HashMap::new();
     let mut previous = f64::NEG_INFINITY;
-    let mut flickered: Vec<(String, usize)> = Vec::new();
     for (index, e) in events.iter().enumerate() {
         if e.time < previous || e.time > end {
             return Err(LifetimeError::OutOfOrder { index, time: e.time, previous, end });
@@ -151,10 +151,7 @@ pub fn lifetimes_by_channel(
                 Some((k, t0)) => {
                     set.lifetimes[k] = Lifetime { duration: e.applied - t0, broke: true };
                     set.forced += usize::from(e.kind == EventKind::Forced);
-                    if e.applied == t0 {
-                        set.flickers += 1;
-                        flickered.push((e.channel.clone(), k));
-                    }
+                    set.flickers += usize::from(e.applied == t0);
                 }
                 None => set.unmatched_breaks += 1,
             },
@@ -163,10 +160,10 @@ pub fn lifetimes_by_channel(
     for ((channel, _, _), (k, t0)) in alive {
         out.get_mut(&channel).expect("created above").lifetimes[k].duration = end - t0;
     }
-    // Drop the flickers, last index first so that the others keep theirs.
-    flickered.sort_by_key(|f| std::cmp::Reverse(f.1));
-    for (channel, k) in flickered {
-        out.get_mut(&channel).expect("created above").lifetimes.remove(k);
+    // Drop the flickers: on the dynamics' clock a broken crosslink has lived zero time exactly
+    // when it was made and broken in one window (windows start apart).
+    for set in out.values_mut() {
+        set.lifetimes.retain(|l| !(l.broke && l.duration == 0.0));
     }
     Ok(out)
 }

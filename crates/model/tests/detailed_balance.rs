@@ -81,6 +81,7 @@ fn measure(bond: CrosslinkBond, windows: usize) -> Outcome {
     let channels = [Channel::PolymerPolymer, Channel::PolymerBacterium];
     // [block][channel][bin]: (bonded observed, Σ p, samples)
     let mut acc = vec![[[(0.0f64, 0.0f64, 0usize); BINS]; 2]; BLOCKS];
+    let rates = biofilm_model::kinetics::Rates::new(&c.crosslinks);
     let burn_in = windows / 10;
     let mut forced = 0;
     let mut samples = 0;
@@ -91,7 +92,6 @@ fn measure(bond: CrosslinkBond, windows: usize) -> Outcome {
             let links = bio.links();
             let bonded: HashSet<(u32, u32)> = links.iter().map(|l| (l.a, l.b)).collect();
             let busy: HashSet<u32> = links.iter().flat_map(|l| [l.a, l.b]).collect();
-            let rates = biofilm_model::kinetics::Rates::new(&c.crosslinks);
             for cand in bio.candidates() {
                 let together = bonded.contains(&(cand.a, cand.b));
                 if !together && (busy.contains(&cand.a) || busy.contains(&cand.b)) {
