@@ -17,7 +17,7 @@ use std::path::Path;
 /// What went wrong reading a table; every variant names the file (`path`).
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
-    /// A column the two-channel model does not take (K_CL, scheme, τ_G, E_a) takes several values.
+    /// A column the two-channel model does not take (K_CL, scheme, τ_G, E_a, crosslink bond) takes several values.
     #[error(
         "{path}: column `{column}` takes {n} values ({values}); the two-channel model has no such input, so fit one \
          value at a time (`biofilm analyze SWEEP_DIR` fits each group of a sweep)"
@@ -188,7 +188,7 @@ struct Row {
 }
 
 /// Columns a sweep writes for settings the two-channel model does not take as inputs.
-const FIXED_COLUMNS: [&str; 4] = ["k_cl", "scheme", "tau_g", "e_a"];
+const FIXED_COLUMNS: [&str; 5] = ["k_cl", "scheme", "tau_g", "e_a", "bond"];
 
 impl FitInput {
     /// Reads and checks `path` (see the module documentation).

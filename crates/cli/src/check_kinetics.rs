@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use biofilm_model::files::sweep_tables::Points;
-use biofilm_model::files::{scheme_from_name, scheme_name};
+use biofilm_model::files::{variant_from_name, variant_name};
 use biofilm_model::kinetics_check;
 use biofilm_model::runner::write_atomic;
 use biofilm_model::sweep::{RunOptions, Sweep};
@@ -50,7 +50,7 @@ pub fn run(args: &CheckKineticsArgs) -> Result<()> {
         None => None,
         Some(name) => {
             let scheme =
-                scheme_from_name(name).ok_or_else(|| anyhow::anyhow!("--scheme {name}: allowed: paper, ssa"))?;
+                variant_from_name(name).ok_or_else(|| anyhow::anyhow!("--scheme {name}: allowed: paper, ssa"))?;
             let mut points = Vec::new();
             for p in 0..s.n_points() {
                 if s.point_config(p)?.crosslinks.scheme == scheme {
@@ -70,7 +70,7 @@ pub fn run(args: &CheckKineticsArgs) -> Result<()> {
     for v in &report.verdicts {
         println!(
             "{:>5} {:>4} vs {:<5}: {} (min p = {:.3}, max |Δ|/σ = {:.1}, min trend p = {:.3}; agree up to {}){}",
-            scheme_name(v.scheme),
+            variant_name(v.scheme),
             v.quantity,
             v.varied,
             if v.independent { "independent" } else { "DEPENDS" },

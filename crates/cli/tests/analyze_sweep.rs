@@ -89,3 +89,29 @@ fn sweep_analysis_groups_fits_and_reports() {
     assert_eq!(again["groups"], json["groups"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Cases that differ only in the crosslink's bond are separate groups: the `case` axis never
+/// splits groups, so the bond must, or a harmonic and a confined scan at one K_CL would be fitted
+/// as one.
+#[test]
+fn bonds_are_grouped_apart() {
+    let dir = temp_dir("bonds");
+    let spec = dir.join("sweep.in.toml");
+    let text = SWEEP.replace("\"crosslinks.k\" = [3.0, 30.0]\n", "").replace("[0.0, 0.2, 0.5, 0.8, 1.0]", "[0.2, 0.8]")
+        + "[[cases]]\n\"crosslinks.bond\" = \"harmonic\"\n[[cases]]\n\"crosslinks.bond\" = \"confined\"\n";
+    std::fs::write(&spec, text).unwrap();
+    let out = dir.join("sweep");
+    let o = biofilm(&["sweep", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let points = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let bonds: Vec<&str> = points.lines().skip(1).map(|l| l.split(',').nth(10).unwrap()).collect();
+    assert_eq!(points.lines().next().unwrap().split(',').nth(10), Some("bond"));
+    assert_eq!(bonds, ["harmonic", "harmonic", "confined", "confined"]);
+    let o = biofilm(&["analyze", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("analysis/sweep-analysis.json")).unwrap()).unwrap();
+    let labels: Vec<&str> = json["groups"].as_array().unwrap().iter().map(|g| g["label"].as_str().unwrap()).collect();
+    assert_eq!(labels, ["bond=harmonic", "bond=confined"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

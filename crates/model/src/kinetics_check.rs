@@ -5,8 +5,8 @@
 //! replica means along each series.
 
 use crate::config::Scheme;
-use crate::files::scheme_name;
 use crate::files::sweep_tables::{PointMeans, quantity};
+use crate::files::variant_name;
 use anyhow::{Result, bail};
 use biofilm_analysis::compare::{Consistency, Trend, consistency, trend};
 use serde::Serialize;
@@ -155,7 +155,7 @@ pub fn analyse(points: &[PointMeans]) -> Result<Report> {
     if groups.is_empty() {
         bail!("points.csv has no finished points yet");
     }
-    groups.sort_by(|a, b| scheme_name(a.0.0).cmp(&scheme_name(b.0.0)).then(a.0.1.total_cmp(&b.0.1)));
+    groups.sort_by(|a, b| variant_name(a.0.0).cmp(&variant_name(b.0.0)).then(a.0.1.total_cmp(&b.0.1)));
     let mut findings = Vec::new();
     for ((scheme, r), entries) in &groups {
         let level = ALPHA / groups.iter().filter(|g| &g.0.0 == scheme).count() as f64;
@@ -233,7 +233,7 @@ pub fn markdown(report: &Report) -> String {
     for v in &report.verdicts {
         s += &format!(
             "| {} | {} | {} | {} | {:.3} | {:.1} | {:.3} | {} | {} |\n",
-            scheme_name(v.scheme),
+            variant_name(v.scheme),
             v.quantity,
             v.varied,
             v.independent,
@@ -247,7 +247,7 @@ pub fn markdown(report: &Report) -> String {
     for f in &report.findings {
         s += &format!(
             "\n### {} — {} at r = {}\n\n| setting | value | steady replicas |\n|---|---|---|\n",
-            scheme_name(f.scheme),
+            variant_name(f.scheme),
             f.quantity,
             f.r
         );
@@ -270,6 +270,7 @@ pub fn markdown(report: &Report) -> String {
 mod tests {
     use super::*;
 
+    use crate::config::CrosslinkBond;
     use crate::files::sweep_tables::{Model, Points};
 
     /// The points of `rows` (scheme, r, τ_G, E_a, [x, _, N_pp, N_pb]) as `points.csv` holds
@@ -284,7 +285,16 @@ mod tests {
                 PointMeans {
                     point: i,
                     axes: Vec::new(),
-                    model: Model { r, e_pp: 4.0, e_pb: 4.0, k_cl: 30.0, tau_g, e_a, scheme },
+                    model: Model {
+                        r,
+                        e_pp: 4.0,
+                        e_pb: 4.0,
+                        k_cl: 30.0,
+                        tau_g,
+                        e_a,
+                        scheme,
+                        bond: CrosslinkBond::Harmonic,
+                    },
                     replicas: 2,
                     steady_replicas: 2,
                     means,

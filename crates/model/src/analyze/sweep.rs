@@ -1,12 +1,12 @@
 //! The two-channel study of a sweep directory. Groups its points by everything the two-channel
-//! model does not take as input (K_CL, scheme, τ_G, E_a and any other grid key), fits each group
+//! model does not take as input (K_CL, scheme, τ_G, E_a, the crosslink bond and any other grid key), fits each group
 //! that scans r, tests the paper's claims on the replica means ([`biofilm_analysis::claims`]),
 //! tabulates the crosslink lifetimes per channel, and writes plots, `sweep-analysis.json` and
 //! `report.md`.
 
 use crate::config::Config;
 use crate::files::sweep_tables::{PointMeans, Points, quantity};
-use crate::files::{events, scheme_name, timeseries};
+use crate::files::{events, timeseries, variant_name};
 use crate::runner::write_atomic;
 use crate::sweep::{self, Sweep};
 use anyhow::{Context, Result};
@@ -84,9 +84,10 @@ pub fn sweep_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
         let m = &row.model;
         let mut key: Settings = vec![
             ("k_cl".into(), m.k_cl.to_string()),
-            ("scheme".into(), scheme_name(m.scheme)),
+            ("scheme".into(), variant_name(m.scheme)),
             ("tau_g".into(), m.tau_g.to_string()),
             ("e_a".into(), m.e_a.to_string()),
+            ("bond".into(), variant_name(m.bond)),
         ];
         for k in &extra {
             let v = points.axis(row, k).with_context(|| format!("points.csv has no column {k}"))?;

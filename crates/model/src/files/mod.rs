@@ -13,37 +13,42 @@ pub mod sweep_tables;
 pub mod timeseries;
 pub mod trajectory;
 
-use crate::config::Scheme;
 pub use biofilm_analysis::table::CsvError;
-use serde::Deserialize;
-use serde::de::IntoDeserializer;
+use serde::Serialize;
+use serde::de::{DeserializeOwned, IntoDeserializer};
 
-/// The name of a kinetics scheme as `config.toml` and the tables spell it (`paper`, `ssa`): its
-/// serde name.
-pub fn scheme_name(scheme: Scheme) -> String {
-    match serde_json::to_value(scheme) {
+/// The name of a configuration choice (a unit variant such as a kinetics scheme, `paper` or
+/// `ssa`, or a crosslink bond, `harmonic` or `confined`) as `config.toml` and the tables spell
+/// it: its serde name.
+pub fn variant_name<T: Serialize>(choice: T) -> String {
+    match serde_json::to_value(choice) {
         Ok(serde_json::Value::String(s)) => s,
         other => unreachable!("a unit variant serialises as its name, not {other:?}"),
     }
 }
 
-/// The scheme spelled `name` (its serde name), if there is one.
-pub fn scheme_from_name(name: &str) -> Option<Scheme> {
-    Scheme::deserialize(name.into_deserializer()).map_err(|_: serde::de::value::Error| ()).ok()
+/// The choice spelled `name` (its serde name), if there is one.
+pub fn variant_from_name<T: DeserializeOwned>(name: &str) -> Option<T> {
+    T::deserialize(name.into_deserializer()).map_err(|_: serde::de::value::Error| ()).ok()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{CrosslinkBond, Scheme};
 
     #[test]
-    fn schemes_are_spelled_as_the_configuration_spells_them() {
+    fn choices_are_spelled_as_the_configuration_spells_them() {
         for (s, name) in [(Scheme::Paper, "paper"), (Scheme::Ssa, "ssa")] {
-            assert_eq!(scheme_name(s), name);
-            assert_eq!(scheme_from_name(name), Some(s));
+            assert_eq!(variant_name(s), name);
+            assert_eq!(variant_from_name(name), Some(s));
             let toml = toml::Value::try_from(s).unwrap();
             assert_eq!(toml.as_str(), Some(name));
         }
-        assert_eq!(scheme_from_name("Paper"), None);
+        assert_eq!(variant_from_name::<Scheme>("Paper"), None);
+        for (b, name) in [(CrosslinkBond::Harmonic, "harmonic"), (CrosslinkBond::Confined, "confined")] {
+            assert_eq!(variant_name(b), name);
+            assert_eq!(variant_from_name(name), Some(b));
+        }
     }
 }

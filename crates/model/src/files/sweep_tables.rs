@@ -9,8 +9,8 @@
 //! A rheology sweep's tables have the columns of the runs' rheology tables instead; they are
 //! written and read as plain [`Table`]s (see [`crate::sweep::collect`]).
 
-use crate::config::{Config, Scheme};
-use crate::files::{scheme_from_name, scheme_name};
+use crate::config::{Config, CrosslinkBond, Scheme};
+use crate::files::{variant_from_name, variant_name};
 use crate::sweep::QUANTITIES;
 use biofilm_analysis::table::{CsvError, Row, Table};
 use std::path::Path;
@@ -32,11 +32,13 @@ pub struct Model {
     pub e_a: f64,
     /// Kinetics scheme.
     pub scheme: Scheme,
+    /// The crosslink's bond potential.
+    pub bond: CrosslinkBond,
 }
 
 impl Model {
     /// The columns, in order.
-    pub const COLUMNS: [&str; 7] = ["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme"];
+    pub const COLUMNS: [&str; 8] = ["r", "e_pp", "e_pb", "k_cl", "tau_g", "e_a", "scheme", "bond"];
 
     /// The settings of a run's configuration.
     pub fn of(c: &Config) -> Model {
@@ -49,6 +51,7 @@ impl Model {
             tau_g: x.tau_g,
             e_a: x.e_a,
             scheme: x.scheme,
+            bond: x.bond,
         }
     }
 
@@ -57,14 +60,20 @@ impl Model {
         [self.r, self.e_pp, self.e_pb, self.k_cl, self.tau_g, self.e_a]
             .iter()
             .map(f64::to_string)
-            .chain([scheme_name(self.scheme)])
+            .chain([variant_name(self.scheme), variant_name(self.bond)])
             .collect()
     }
 
     fn read(t: &Table, row: &Row) -> Result<Model, CsvError> {
         let n = |c: &str| t.number(row, c);
         let c = t.column("scheme")?;
-        let scheme = scheme_from_name(t.text(row, c)).ok_or_else(|| t.bad_value(row, c, "a scheme (paper, ssa)"))?;
+        let scheme = variant_from_name(t.text(row, c)).ok_or_else(|| t.bad_value(row, c, "a scheme (paper, ssa)"))?;
+        // Tables written before the bond was a choice have no `bond` column: theirs was harmonic.
+        let bond = match t.find("bond") {
+            None => CrosslinkBond::Harmonic,
+            Some(c) => variant_from_name(t.text(row, c))
+                .ok_or_else(|| t.bad_value(row, c, "a crosslink bond (harmonic, confined)"))?,
+        };
         Ok(Model {
             r: n("r")?,
             e_pp: n("e_pp")?,
@@ -73,6 +82,7 @@ impl Model {
             tau_g: n("tau_g")?,
             e_a: n("e_a")?,
             scheme,
+            bond,
         })
     }
 }
@@ -300,7 +310,8 @@ impl Points {
 mod tests {
     use super::*;
 
-    /// A `results.csv` and a `points.csv` as sweeps have always written them (one grid key).
+    /// A `results.csv` and a `points.csv` as sweeps wrote them before the crosslink bond was a
+    /// choice (one grid key).
     const OLD_RESULTS: &str = "\
 point,replica,seed,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,steady_state,t_steady,n_pp,n_pp_err,n_pb,n_pb_err,x,x_err,y,y_err,rg,rg_err,anchored_bacteria,anchored_bacteria_err,temperature,temperature_err,events_created,events_broken,events_forced,wall_s
 0,0,1234567,3.0,0.5,4,4,3,0.5,4,ssa,true,3.25,41.5,0.8,17.25,0.5,0.7063829787234043,0.01,0.2936170212765957,0.01,2.5,0.01,1,0,1.0012,0.001,120,80,3,12.346
@@ -310,6 +321,13 @@ point,replica,seed,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,steady_state,t
 point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_pp,n_pp_err,n_pb,n_pb_err,x,x_err,y,y_err,rg,rg_err,anchored_bacteria,anchored_bacteria_err,temperature,temperature_err
 0,3.0,0.5,4,4,3,0.5,4,ssa,2,1,41.5,0.8,17.25,0.5,0.7063829787234043,0.01,0.2936170212765957,0.01,2.5,0.01,1,0,1.0012,0.001
 ";
+
+    /// `text` as today's writer spells it: a `bond` column after `scheme`, harmonic in every row.
+    fn with_bond(text: &str) -> String {
+        text.replace(",scheme,", ",scheme,bond,")
+            .replace(",ssa,", ",ssa,harmonic,")
+            .replace(",paper,", ",paper,harmonic,")
+    }
 
     #[test]
     fn old_tables_are_read_by_name_and_written_back_byte_for_byte() {
@@ -325,14 +343,21 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
         );
         assert_eq!((a.events_created, a.events_forced, a.wall_s), (120, 3, 12.346));
         assert!(b.wall_s.is_nan());
-        assert_eq!(r.to_csv(), OLD_RESULTS);
+        assert_eq!((a.model.bond, b.model.bond), (CrosslinkBond::Harmonic, CrosslinkBond::Harmonic));
+        // Written back with the bond column, which then reads and writes byte for byte.
+        assert_eq!(r.to_csv(), with_bond(OLD_RESULTS));
+        let confined = with_bond(OLD_RESULTS).replacen(",ssa,harmonic,", ",ssa,confined,", 1);
+        let c = Results::parse("results.csv", &confined).unwrap();
+        assert_eq!((c.rows[0].model.bond, c.rows[1].model.bond), (CrosslinkBond::Confined, CrosslinkBond::Harmonic));
+        assert_eq!(c.to_csv(), confined);
         let p = Points::parse("points.csv", OLD_POINTS).unwrap();
         assert_eq!(
             (p.rows[0].replicas, p.rows[0].steady_replicas, p.axis(&p.rows[0], "crosslinks.k")),
             (2, 1, Some("3.0"))
         );
         assert_eq!(quantity(&p.rows[0].means, "x"), (0.7063829787234043, 0.01));
-        assert_eq!(p.to_csv(), OLD_POINTS);
+        assert_eq!(p.to_csv(), with_bond(OLD_POINTS));
+        assert_eq!(Points::parse("points.csv", &with_bond(OLD_POINTS)).unwrap(), p);
         // A sweep without axes: the model columns follow the leading ones.
         let none = Points { axes: Vec::new(), rows: Vec::new() };
         assert_eq!(Points::parse("p.csv", &none.to_csv()).unwrap(), none);
@@ -352,5 +377,9 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
         assert_eq!(e(&OLD_POINTS.replace(",x_err,", ",xerr,")), "sweep/points.csv: missing column `x_err`");
         let bad = Results::parse("results.csv", &OLD_RESULTS.replace(",true,", ",yes,")).unwrap_err().to_string();
         assert_eq!(bad, "results.csv, line 2, column `steady_state`: `yes` is not true or false");
+        assert_eq!(
+            e(&with_bond(OLD_POINTS).replace(",harmonic,", ",fene,")),
+            "sweep/points.csv, line 2, column `bond`: `fene` is not a crosslink bond (harmonic, confined)"
+        );
     }
 }
