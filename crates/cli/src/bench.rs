@@ -11,10 +11,11 @@ use anyhow::{Context, Result};
 use biofilm_engine::cpu::Kernels;
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
-use biofilm_engine::{Settings, Simulation};
+use biofilm_engine::{Integrator, Settings, Simulation};
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
 use biofilm_model::config::Config;
+use biofilm_model::files::variant_from_name;
 use biofilm_model::operations::{CrosslinkUpdater, Sampler};
 use biofilm_model::run_loop::{RunLoop, RunState, StepBudget, Trigger};
 use clap::{Args, ValueEnum};
@@ -71,6 +72,14 @@ pub struct BenchArgs {
     /// longer step is fewer steps per τ0 (and more neighbour-list rebuilds per step).
     #[arg(long, default_value_t = 0.01)]
     dt: f64,
+    /// How the DPD thermostat is integrated: `velocity-verlet` (as LAMMPS `pair dpd`) or
+    /// `shardlow` (an exact pairwise thermostat step before each step).
+    #[arg(long, default_value = "velocity-verlet", value_parser = parse_integrator)]
+    integrator: Integrator,
+}
+
+fn parse_integrator(name: &str) -> Result<Integrator, String> {
+    variant_from_name(name).ok_or_else(|| format!("`{name}` is not an integrator (velocity-verlet, shardlow)"))
 }
 
 #[derive(Serialize)]
@@ -80,6 +89,7 @@ struct BenchResult {
     box_l: f64,
     steps: u64,
     dt: f64,
+    integrator: Integrator,
     threads: usize,
     shear_rate: f64,
     wall_s: f64,
@@ -120,8 +130,17 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
     } else {
         Shear::None
     };
-    let settings =
-        Settings { dt: args.dt, seed, threads, skin, bonded_pairs_interact, sort_every, shear, ..Settings::default() };
+    let settings = Settings {
+        dt: args.dt,
+        integrator: args.integrator,
+        seed,
+        threads,
+        skin,
+        bonded_pairs_interact,
+        sort_every,
+        shear,
+        ..Settings::default()
+    };
     Ok(Simulation::new(sys, dpd, settings)?)
 }
 
@@ -177,6 +196,7 @@ fn time_biofilm(args: &BenchArgs) -> Result<()> {
     config.run.threads = args.threads;
     config.run.skin = args.skin;
     config.run.dt = args.dt;
+    config.run.integrator = args.integrator;
     config.validate()?;
     let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
     let mut tally = Tally::default();
@@ -213,6 +233,7 @@ fn report(
         box_l: args.box_l,
         steps: args.steps,
         dt: args.dt,
+        integrator: args.integrator,
         threads: args.threads,
         shear_rate: args.shear,
         wall_s: wall,

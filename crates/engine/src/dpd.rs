@@ -159,6 +159,26 @@ impl DpdForce {
         Ok(())
     }
 
+    /// Splits the thermostat between the pair force and a [`crate::shardlow::Sweep`]: the
+    /// pairs of two types both marked in `swept` lose their dissipative and random forces in
+    /// the copy returned, and their γ goes into the table returned (zero elsewhere).
+    pub(crate) fn split_thermostat(&self, swept: &[bool]) -> (DpdForce, Vec<f64>) {
+        assert_eq!(swept.len(), self.n_types);
+        let mut forces = self.clone();
+        let mut gamma = vec![0.0; self.gamma.len()];
+        for ti in 0..self.n_types {
+            for tj in 0..self.n_types {
+                if swept[ti] && swept[tj] {
+                    let k = ti * self.n_types + tj;
+                    gamma[k] = self.gamma[k];
+                    forces.gamma[k] = 0.0;
+                    forces.sigma[k] = 0.0;
+                }
+            }
+        }
+        (forces, gamma)
+    }
+
     /// Number of types.
     pub fn n_types(&self) -> usize {
         self.n_types
@@ -210,6 +230,9 @@ impl DpdForce {
         let shared = SharedForces(force.as_mut_ptr());
         // The velocity correction across the sheared boundary is compiled in only when needed.
         let shear = inp.bx.shear_velocity() != 0.0;
+        // Without a thermostat in the force (every γ zero: a conservative run, or one whose
+        // thermostat is a separate sweep) the kernels skip the velocities and the noise.
+        let thermo = self.gamma.iter().any(|&g| g != 0.0);
         let tally = |tallies: Vec<PairTally>| {
             let mut total = PairTally::default();
             for t in &tallies {
@@ -226,10 +249,16 @@ impl DpdForce {
                 // facts above are checked, and 3 N < 2³¹.
                 unsafe {
                     match (measure, shear) {
-                        (true, false) => avx512::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared),
-                        (false, false) => avx512::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared),
-                        (true, true) => avx512::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared),
-                        (false, true) => avx512::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared),
+                        (true, false) => {
+                            avx512::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+                        }
+                        (false, false) => {
+                            avx512::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+                        }
+                        (true, true) => avx512::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared, thermo),
+                        (false, true) => {
+                            avx512::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared, thermo)
+                        }
                     }
                 }
             }));
@@ -238,20 +267,20 @@ impl DpdForce {
         let tallies = nl.phased(|slab| match (measure, avx2, shear) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            (true, true, false) => unsafe { self.slab_kernel_avx2::<true, false>(nl, slab, inp, &shared) },
+            (true, true, false) => unsafe { self.slab_kernel_avx2::<true, false>(nl, slab, inp, &shared, thermo) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            (false, true, false) => unsafe { self.slab_kernel_avx2::<false, false>(nl, slab, inp, &shared) },
+            (false, true, false) => unsafe { self.slab_kernel_avx2::<false, false>(nl, slab, inp, &shared, thermo) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            (true, true, true) => unsafe { self.slab_kernel_avx2::<true, true>(nl, slab, inp, &shared) },
+            (true, true, true) => unsafe { self.slab_kernel_avx2::<true, true>(nl, slab, inp, &shared, thermo) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            (false, true, true) => unsafe { self.slab_kernel_avx2::<false, true>(nl, slab, inp, &shared) },
-            (true, _, false) => self.slab_kernel::<true, false, false>(nl, slab, inp, &shared),
-            (false, _, false) => self.slab_kernel::<false, false, false>(nl, slab, inp, &shared),
-            (true, _, true) => self.slab_kernel::<true, false, true>(nl, slab, inp, &shared),
-            (false, _, true) => self.slab_kernel::<false, false, true>(nl, slab, inp, &shared),
+            (false, true, true) => unsafe { self.slab_kernel_avx2::<false, true>(nl, slab, inp, &shared, thermo) },
+            (true, _, false) => self.slab_kernel::<true, false, false>(nl, slab, inp, &shared, thermo),
+            (false, _, false) => self.slab_kernel::<false, false, false>(nl, slab, inp, &shared, thermo),
+            (true, _, true) => self.slab_kernel::<true, false, true>(nl, slab, inp, &shared, thermo),
+            (false, _, true) => self.slab_kernel::<false, false, true>(nl, slab, inp, &shared, thermo),
         });
         tally(tallies)
     }
@@ -266,8 +295,9 @@ impl DpdForce {
         slab: &Slab,
         inp: &PairInputs,
         shared: &SharedForces,
+        thermo: bool,
     ) -> PairTally {
-        self.slab_kernel::<MEASURE, true, SHEAR>(nl, slab, inp, shared)
+        self.slab_kernel::<MEASURE, true, SHEAR>(nl, slab, inp, shared, thermo)
     }
 
     /// Forces of one slab's pairs in batches of consecutive particles i holding at least
@@ -275,7 +305,8 @@ impl DpdForce {
     /// neighbours within the cutoff (branch-free compaction) and gather what the force needs,
     /// (2) draw their noise `LANES` pairs at a time (the lanes stay full across particles),
     /// (3) evaluate the force magnitudes, (4) accumulate on each i and scatter to its partners.
-    /// Every sum runs in the order of the list, so batching does not change a bit.
+    /// Every sum runs in the order of the list, so batching does not change a bit. Without
+    /// `thermo` (every γ zero) only the conservative force is evaluated.
     #[inline(always)]
     fn slab_kernel<const MEASURE: bool, const AVX2: bool, const SHEAR: bool>(
         &self,
@@ -283,6 +314,7 @@ impl DpdForce {
         slab: &Slab,
         inp: &PairInputs,
         shared: &SharedForces,
+        thermo: bool,
     ) -> PairTally {
         let rc = self.cutoff;
         let rc2 = rc * rc;
@@ -353,7 +385,7 @@ impl DpdForce {
             let (ev, aa, gg, ss) = (&mut sc.ev[..m], &mut sc.a[..m], &mut sc.g[..m], &mut sc.s[..m]);
             let (lo, hi) = (&mut sc.lo[..m], &mut sc.hi[..m]);
             let mut first = 0;
-            for &(i, end) in &segments {
+            for &(i, end) in segments.iter().filter(|_| thermo) {
                 let vi = vel[i];
                 let ti = kind[i] as usize * nt;
                 let tag_i = tag[i];
@@ -380,7 +412,7 @@ impl DpdForce {
                 first = end;
             }
             // Pass 2: noise, LANES pairs at a time (the scratch has LANES spare entries).
-            for c in (0..m).step_by(LANES) {
+            for c in (0..m).step_by(LANES).filter(|_| thermo) {
                 let lo: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
                 let hi: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
                 let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
@@ -393,6 +425,17 @@ impl DpdForce {
                 }
                 pair_noise_lanes(inp.seed, inp.step, lo, hi, out);
             }
+            if !thermo {
+                // Only A is needed: its gather (the thermostat's loop above does it too).
+                let mut first = 0;
+                for &(i, end) in &segments {
+                    let ti = kind[i] as usize * nt;
+                    for n in first..end {
+                        sc.a[n] = self.a[ti + kind[sc.j[n] as usize] as usize];
+                    }
+                    first = end;
+                }
+            }
             // Pass 3: force magnitudes over r, (fc, fd, fr)/r.
             let (r2s, ev, aa, gg, ss, th) =
                 (&sc.r2[..m], &sc.ev[..m], &sc.a[..m], &sc.g[..m], &sc.s[..m], &sc.theta[..m]);
@@ -402,8 +445,11 @@ impl DpdForce {
                 let inv_r = 1.0 / r;
                 let w = 1.0 - r * inv_rc;
                 let fc = aa[n] * w * inv_r;
-                let fd = -gg[n] * w * w * ev[n] * inv_r * inv_r;
-                let fr = ss[n] * w * th[n] * inv_sqrt_dt * inv_r;
+                let (fd, fr) = if thermo {
+                    (-gg[n] * w * w * ev[n] * inv_r * inv_r, ss[n] * w * th[n] * inv_sqrt_dt * inv_r)
+                } else {
+                    (0.0, 0.0)
+                };
                 let d = [sc.dx[n], sc.dy[n], sc.dz[n]];
                 let s = fc + fd + fr;
                 (fx[n], fy[n], fz[n]) = (s * d[0], s * d[1], s * d[2]);
@@ -509,17 +555,24 @@ mod tests {
     /// virials agree to round-off; its SIMD paths agree with it bit for bit.
     #[test]
     fn kernel_matches_all_pairs_reference() {
-        check_against_reference(0.0, 0.0);
+        check_against_reference(0.0, 0.0, true);
+    }
+
+    /// As above without a thermostat in the force (every γ zero, as the Shardlow integrator's
+    /// free pairs have): the kernels' conservative-only path, sheared.
+    #[test]
+    fn conservative_kernel_matches_all_pairs_reference() {
+        check_against_reference(0.37, 0.8, false);
     }
 
     /// As above in a Lees–Edwards box: the sheared minimum image and the relative velocity of
     /// the image pair (v_i − v_j − n_z u x̂) in the dissipative force.
     #[test]
     fn sheared_kernel_matches_all_pairs_reference() {
-        check_against_reference(0.37, 0.8);
+        check_against_reference(0.37, 0.8, true);
     }
 
-    fn check_against_reference(strain: f64, rate: f64) {
+    fn check_against_reference(strain: f64, rate: f64, thermostat: bool) {
         let mut bx = PeriodicBox::new([6.3, 7.1, 8.4], 2.0).unwrap();
         bx.set_shear(strain, rate);
         let n = 1200;
@@ -536,9 +589,10 @@ mod tests {
         let kind: Vec<u16> = (0..n).map(|i| (i % 3 == 0) as u16).collect();
         let tag: Vec<u32> = (0..n as u32).map(|t| (t * 7 + 3) % n as u32).collect();
         let mut dpd = DpdForce::new(2, 1.0, 1.0).unwrap();
-        dpd.set_pair(0, 0, 25.0, 4.5).unwrap();
-        dpd.set_pair(0, 1, 27.0, 3.0).unwrap();
-        dpd.set_pair(1, 1, 30.0, 6.0).unwrap();
+        let g = if thermostat { 1.0 } else { 0.0 };
+        dpd.set_pair(0, 0, 25.0, 4.5 * g).unwrap();
+        dpd.set_pair(0, 1, 27.0, 3.0 * g).unwrap();
+        dpd.set_pair(1, 1, 30.0, 6.0 * g).unwrap();
         let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
         nl.build(&bx, &pos, &[], |_, _| false);
         let inp = PairInputs { bx: &bx, pos: &pos, vel: &vel, kind: &kind, tag: &tag, step: 12345, seed: 99, dt: 0.01 };

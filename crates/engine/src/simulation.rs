@@ -28,6 +28,7 @@ use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{MAX_CELLS, NeighbourList, Top2};
 use crate::particles::NO_BODY;
+use crate::shardlow::{Sweep, SweepInputs};
 use crate::snapshot::SimulationState;
 use crate::system::System;
 use crate::tensor::Sym3;
@@ -43,7 +44,11 @@ use std::time::Instant;
 pub struct Settings {
     /// Time step dt (τ0).
     pub dt: f64,
-    /// Groot–Warren λ of the velocity prediction (0.5 = plain velocity Verlet).
+    /// How the DPD thermostat is integrated.
+    pub integrator: Integrator,
+    /// Groot–Warren λ of the velocity prediction (0.5 = plain velocity Verlet); it only acts on
+    /// the pairs whose dissipative force is a force (all with [`Integrator::VelocityVerlet`],
+    /// those with a rigid-body bead with [`Integrator::Shardlow`]).
     pub lambda: f64,
     /// Verlet skin (rc).
     pub skin: f64,
@@ -63,6 +68,7 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             dt: 0.01,
+            integrator: Integrator::VelocityVerlet,
             lambda: 0.5,
             skin: 0.3,
             seed: 1,
@@ -72,6 +78,24 @@ impl Default for Settings {
             shear: Shear::None,
         }
     }
+}
+
+/// The integrator of the DPD equations of motion.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Velocity Verlet with the dissipative and random pair forces in the force (Groot–Warren,
+    /// LAMMPS `pair dpd` with `fix nve`): the dissipative force sees a velocity half a step old,
+    /// and the temperature rises with dt (at ρ = 3, A = 25, γ = 4.5: +0.4 % at dt = 0.01, +3 %
+    /// at 0.04).
+    #[default]
+    VelocityVerlet,
+    /// The thermostat split off as an exact pairwise Ornstein–Uhlenbeck sweep before each
+    /// velocity-Verlet step of the conservative forces ([`crate::shardlow`]; Shardlow 2003, as
+    /// LAMMPS `fix shardlow`), which adds no time-step error to the temperature. Pairs with a
+    /// rigid-body bead keep their dissipative and random forces (a bead's velocity is its
+    /// body's): every particle type must then be all rigid-body beads or all free particles.
+    Shardlow,
 }
 
 /// A strain protocol γ(t) for the Lees–Edwards boundaries (times in τ0, strain = x offset of the
@@ -157,6 +181,10 @@ pub struct Simulation {
     /// The simulated system.
     pub system: System,
     dpd: DpdForce,
+    /// The pair force the kernel evaluates: `dpd`, less the thermostat of the swept pairs.
+    kernel_dpd: DpdForce,
+    /// With [`Integrator::Shardlow`], the thermostat sweep of the free particles' pairs.
+    sweep: Option<Sweep>,
     settings: Settings,
     nl: NeighbourList,
     step: u64,
@@ -184,6 +212,28 @@ fn pair_inputs<'a>(sys: &'a System, settings: &Settings, predicted: &'a [[f64; 3
         seed: settings.seed,
         dt: settings.dt,
     }
+}
+
+/// The particle types that hold free particles only (a type with no particle counts as free),
+/// or an error naming a type that holds both free particles and rigid-body beads.
+fn free_types(system: &System) -> Result<Vec<bool>, EngineError> {
+    let n = system.types.len();
+    let (mut free, mut rigid) = (vec![false; n], vec![false; n]);
+    let p = &system.particles;
+    for (&kind, &body) in p.kind.iter().zip(&p.body) {
+        if body == NO_BODY { free[kind as usize] = true } else { rigid[kind as usize] = true }
+    }
+    if let Some(t) = (0..n).find(|&t| free[t] && rigid[t]) {
+        return Err(EngineError::invalid(
+            "integrator",
+            "shardlow",
+            format!(
+                "particle types that are all rigid-body beads or all free particles (type {} holds both)",
+                system.types[t].name
+            ),
+        ));
+    }
+    Ok(rigid.iter().map(|r| !r).collect())
 }
 
 impl Simulation {
@@ -269,6 +319,16 @@ impl Simulation {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
         })?;
         let nl = NeighbourList::new(&system.bx, dpd.cutoff(), settings.skin);
+        let (kernel_dpd, sweep) = match settings.integrator {
+            Integrator::VelocityVerlet => (dpd.clone(), None),
+            Integrator::Shardlow => {
+                let swept = free_types(&system)?;
+                let (forces, gamma) = dpd.split_thermostat(&swept);
+                let masses: Vec<f64> = system.types.iter().map(|t| t.mass).collect();
+                let sweep = Sweep::new(gamma, &masses, dpd.cutoff(), dpd.kt());
+                (forces, sweep.is_active().then_some(sweep))
+            }
+        };
         let mut system = system;
         let (strain, rate) = settings.shear.at(step as f64 * settings.dt);
         system.bx.set_shear(strain, rate);
@@ -276,6 +336,8 @@ impl Simulation {
         Ok(Self {
             system,
             dpd,
+            kernel_dpd,
+            sweep,
             settings,
             nl,
             step,
@@ -331,7 +393,13 @@ impl Simulation {
                 (
                     level,
                     best_of_three(&mut || {
-                        std::hint::black_box(self.dpd.compute_with(level, &self.nl, &inputs, &mut scratch, false));
+                        std::hint::black_box(self.kernel_dpd.compute_with(
+                            level,
+                            &self.nl,
+                            &inputs,
+                            &mut scratch,
+                            false,
+                        ));
                     }),
                 )
             })
@@ -474,8 +542,26 @@ impl Simulation {
     fn advance_inner(&mut self, measure: bool) -> Result<(), EngineError> {
         let dt = self.settings.dt;
         let h = 0.5 * dt;
-        let skin2 = self.settings.skin * self.settings.skin;
+        // A bead that moves farther than the list's range in one step has left every shell the
+        // list knew of: the integration has blown up. (Shorter moves are safe: the rebuild test
+        // below catches them.)
+        let range = self.dpd.cutoff() + self.settings.skin;
+        let jump2 = range * range;
         let sys = &mut self.system;
+        // 0. The thermostat sweep (Shardlow), at the positions and velocities of step n.
+        let swept = self.sweep.as_ref().map(|sweep| {
+            let p = &mut sys.particles;
+            let inputs = SweepInputs {
+                bx: &sys.bx,
+                pos: &p.pos,
+                kind: &p.kind,
+                tag: &p.tag,
+                step: self.step,
+                seed: self.settings.seed,
+                dt,
+            };
+            sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure)
+        });
         let inv_mass: Vec<f64> = sys.types.iter().map(|t| 1.0 / t.mass).collect();
         // 1. Half kick and drift of free particles; the first particle (by storage index) that
         // moves more than the skin in one step, or to a non-finite place, stops the run.
@@ -510,7 +596,7 @@ impl Simulation {
                         r[k] += d;
                         d2 += d * d;
                     }
-                    let bad = if d2 < skin2 { bad } else { bad.or(Some(i)) };
+                    let bad = if d2 < jump2 { bad } else { bad.or(Some(i)) };
                     let top = if same_count {
                         let q = at_build[i];
                         top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
@@ -546,15 +632,14 @@ impl Simulation {
         }
         for b in &sys.bodies {
             let d2: f64 = b.vel.iter().map(|v| (v * dt).powi(2)).sum();
-            if d2.is_nan() || d2 >= skin2 {
+            if d2.is_nan() || d2 >= jump2 {
                 let tag = b.members[0];
                 return Err(EngineError::BlowUp {
                     step: self.step,
                     tag,
                     what: format!(
-                        "(first bead of its rigid body) moved {:.3} rc in one step, more than the skin {}",
+                        "(first bead of its rigid body) moved {:.3} rc in one step, more than cutoff + skin = {range}",
                         d2.sqrt(),
-                        self.settings.skin
                     ),
                 });
             }
@@ -588,6 +673,10 @@ impl Simulation {
         // 4. Forces at the new step.
         self.step += 1;
         self.compute_forces(measure);
+        if let Some(t) = swept.filter(|_| measure) {
+            self.virials.dissipative += t.dissipative;
+            self.virials.random += t.random;
+        }
         // 5. Second half kick.
         let sys = &mut self.system;
         let p = &mut sys.particles;
@@ -616,8 +705,10 @@ impl Simulation {
         let d: f64 = p.vel[i].iter().map(|v| (v * self.settings.dt).powi(2)).sum::<f64>().sqrt();
         let what = if d.is_finite() && p.pos[i].iter().all(|x| x.is_finite()) {
             format!(
-                "moved {d:.3} rc in one step, more than the skin {} (velocity {:?}, force {:?})",
-                self.settings.skin, p.vel[i], p.force[i]
+                "moved {d:.3} rc in one step, more than cutoff + skin = {} (velocity {:?}, force {:?})",
+                self.dpd.cutoff() + self.settings.skin,
+                p.vel[i],
+                p.force[i]
             )
         } else {
             format!("has a non-finite position or velocity (position {:?}, velocity {:?})", p.pos[i], p.vel[i])
@@ -674,7 +765,7 @@ impl Simulation {
         let mut force = std::mem::take(&mut sys.particles.force);
         force.par_iter_mut().with_min_len(4096).for_each(|f| *f = [0.0; 3]);
         let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step);
-        let pair = self.dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
+        let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
         let bonds = sys.bonds.compute(&sys.bx, &sys.particles, &mut force);
         sys.particles.force = force;
         let mut rigid = Sym3::default();

@@ -7,16 +7,6 @@ mod common;
 use biofilm_engine::Simulation;
 use biofilm_engine::thermo::total_momentum;
 
-fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
-    let p = &sim.system.particles;
-    let mut out = vec![[0u64; 6]; p.len()];
-    for i in 0..p.len() {
-        let (r, v) = (p.pos[i], p.vel[i]);
-        out[p.tag[i] as usize] = [r[0], r[1], r[2], v[0], v[1], v[2]].map(f64::to_bits);
-    }
-    out
-}
-
 fn run_with_topology_changes(threads: usize) -> Simulation {
     let mut sim = common::everything(8.0, threads, 11);
     sim.run(150).unwrap();
@@ -32,7 +22,7 @@ fn same_trajectory_on_one_and_two_threads() {
     let a = run_with_topology_changes(1);
     let b = run_with_topology_changes(2);
     assert!(a.neighbour_list().rebuilds() > 10, "the run must cross many rebuilds and re-sorts");
-    assert_eq!(snapshot(&a), snapshot(&b), "trajectories differ between 1 and 2 threads");
+    assert_eq!(common::snapshot(&a), common::snapshot(&b), "trajectories differ between 1 and 2 threads");
     let (ta, tb) = (a.thermo(), b.thermo());
     assert_eq!(ta.pressure().to_bits(), tb.pressure().to_bits());
 }

@@ -83,15 +83,17 @@ fn bad_mass_threads_lambda_and_bond_constants_are_refused() {
 }
 
 #[test]
-fn a_particle_moving_more_than_the_skin_stops_the_run() {
+fn a_particle_leaving_the_list_range_in_one_step_stops_the_run() {
     let mut sim = solvent_with(Settings::default()).unwrap();
     sim.run(10).unwrap();
     let i = sim.system.particles.index_of(42);
-    sim.system.particles.vel[i] = [80.0, 0.0, 0.0];
+    // 1.5 rc in one step of 0.01, beyond cutoff + skin = 1.3 (0.8 rc would still be safe: the
+    // list is rebuilt).
+    sim.system.particles.vel[i] = [150.0, 0.0, 0.0];
     match sim.advance(false).unwrap_err() {
         EngineError::BlowUp { step, tag, what } => {
             assert_eq!((step, tag), (10, 42));
-            assert!(what.contains("more than the skin"), "{what}");
+            assert!(what.contains("more than cutoff + skin"), "{what}");
         }
         e => panic!("unexpected error {e}"),
     }

@@ -150,16 +150,6 @@ fn assert_every_pair_listed(sim: &Simulation) {
     }
 }
 
-fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
-    let p = &sim.system.particles;
-    let mut out = vec![[0u64; 6]; p.len()];
-    for i in 0..p.len() {
-        let (r, v) = (p.pos[i], p.vel[i]);
-        out[p.tag[i] as usize] = [r[0], r[1], r[2], v[0], v[1], v[2]].map(f64::to_bits);
-    }
-    out
-}
-
 fn sheared_everything(threads: usize, shear: Shear) -> Simulation {
     let (mut sys, dpd) = common::mixed_system(8.0, 11);
     sys.thermalize(1.0, 11);
@@ -181,7 +171,11 @@ fn sheared_trajectory_is_the_same_on_one_and_two_threads() {
     {
         let (a, b) = (sheared_everything(1, shear), sheared_everything(2, shear));
         assert!(a.system.bx.is_sheared());
-        assert_eq!(snapshot(&a), snapshot(&b), "trajectories differ between 1 and 2 threads under {shear:?}");
+        assert_eq!(
+            common::snapshot(&a),
+            common::snapshot(&b),
+            "trajectories differ between 1 and 2 threads under {shear:?}"
+        );
         assert_eq!(a.thermo().pressure_tensor(), b.thermo().pressure_tensor());
     }
 }

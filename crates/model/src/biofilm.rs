@@ -15,6 +15,7 @@ pub use crate::files::timeseries::Row as Observables;
 fn engine_settings(config: &Config) -> Settings {
     Settings {
         dt: config.run.dt,
+        integrator: config.run.integrator,
         skin: config.run.skin,
         seed: config.run.seed,
         threads: config.run.threads,

@@ -3,7 +3,7 @@
 //!
 //! Units: lengths in rc, energies in kBT, times in τ0. Harmonic bonds use U = K (l − l0)².
 
-use biofilm_engine::{BondType, Wall};
+use biofilm_engine::{BondType, Integrator, Wall};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -165,6 +165,10 @@ pub struct Crosslinks {
 pub struct Run {
     /// Time step dt (τ0).
     pub dt: f64,
+    /// How the DPD thermostat is integrated: `velocity-verlet` (Groot–Warren, LAMMPS `pair dpd`;
+    /// its temperature rises with dt) or `shardlow` (an exact pairwise thermostat step of its
+    /// own before each step, [`biofilm_engine::shardlow`]).
+    pub integrator: Integrator,
     /// Settling before a fresh run (τ0): the fluid and chains relax around the bacteria with the
     /// shell repulsion raised to `settle_repulsion`, so that the rush into the solvent-free layer
     /// the builder leaves around each shell pushes no bead through it; then the clock starts at
@@ -289,6 +293,7 @@ impl Default for Run {
     fn default() -> Self {
         Self {
             dt: 0.01,
+            integrator: Integrator::VelocityVerlet,
             settle: 1.0,
             settle_repulsion: 75.0,
             skin: 0.3,
@@ -738,6 +743,14 @@ impl Config {
                 "Integration, run lengths and output.",
                 vec![
                     ("dt", self.run.dt.into(), "time step (τ0)"),
+                    (
+                        "integrator",
+                        toml::Value::String(match self.run.integrator {
+                            Integrator::VelocityVerlet => "velocity-verlet".into(),
+                            Integrator::Shardlow => "shardlow".into(),
+                        }),
+                        "\"velocity-verlet\" (Groot–Warren with λ = ½, as LAMMPS pair dpd: the dissipative force sees a velocity half a step old, and T rises with dt: +0.4 % at 0.01, +3 % at 0.04 in the reference fluid) or \"shardlow\" (ours: the thermostat as an exact pairwise Ornstein–Uhlenbeck step of its own before each step, which adds no time-step error to T; pairs with a shell bead keep the force form)",
+                    ),
                     (
                         "settle",
                         self.run.settle.into(),

@@ -1,8 +1,10 @@
 //! The model run end to end on small systems: crosslink invariants under random parameters,
-//! no solvent or polymer inside the bacteria, and bit-identical runs on 1 and 2 threads.
+//! no solvent or polymer inside the bacteria, and bit-identical runs on 1 and 2 threads with
+//! either integrator.
 
 mod common;
 
+use biofilm_engine::Integrator;
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
 use biofilm_model::config::{Config, Scheme};
@@ -73,9 +75,10 @@ fn no_solvent_or_polymer_inside_the_bacteria_after_equilibration() {
     assert!(checked > 5_000);
 }
 
-fn trajectory(threads: usize) -> Vec<u64> {
+fn trajectory(threads: usize, integrator: Integrator) -> Vec<u64> {
     let mut c = small(9);
     c.run.threads = threads;
+    c.run.integrator = integrator;
     c.crosslinks.attempt_frequency = 20.0;
     let mut bio = Biofilm::new(&c, builder::build(&c).unwrap()).unwrap();
     for _ in 0..12 {
@@ -96,5 +99,14 @@ fn trajectory(threads: usize) -> Vec<u64> {
 
 #[test]
 fn model_run_is_bit_identical_on_one_and_two_threads() {
-    assert_eq!(trajectory(1), trajectory(2));
+    assert_eq!(trajectory(1, Integrator::VelocityVerlet), trajectory(2, Integrator::VelocityVerlet));
+}
+
+/// The same with the Shardlow thermostat sweep (which the biofilm's four bead types allow:
+/// shell beads are all rigid, solvent and polymer all free), and it is not the same run.
+#[test]
+fn shardlow_model_run_is_bit_identical_on_one_and_two_threads() {
+    let one = trajectory(1, Integrator::Shardlow);
+    assert_eq!(one, trajectory(2, Integrator::Shardlow));
+    assert_ne!(one, trajectory(2, Integrator::VelocityVerlet));
 }

@@ -46,7 +46,8 @@ impl Scratch {
 }
 
 /// The forces of one slab's pairs (see [`DpdForce::compute`]); `kinds` are the particle types
-/// widened to 32 bits (for gathers).
+/// widened to 32 bits (for gathers). Without `thermo` (every γ zero) only the conservative force
+/// is evaluated: no velocity, tag or noise is read.
 ///
 /// # Safety
 /// The CPU must support AVX-512 F, VL and DQ, BMI2 and POPCNT. `compute` must have checked what the portable
@@ -59,6 +60,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     inp: &PairInputs,
     kinds: &[u32],
     shared: &SharedForces,
+    thermo: bool,
 ) -> PairTally {
     let rc = dpd.cutoff;
     let inv_rc = _mm512_set1_pd(1.0 / rc);
@@ -157,51 +159,61 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
             // coefficients (row_i + kind_j < n_types²); the stores write W lanes from n.
             unsafe {
                 let jv = _mm256_loadu_si256(sc.j.as_ptr().add(n).cast());
-                let j3 = _mm256_add_epi32(_mm256_add_epi32(jv, jv), jv);
                 let zi = _mm256_setzero_si256();
-                let vj = [
-                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel),
-                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(1)),
-                    _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(2)),
-                ];
-                let vjx = if SHEAR { _mm512_add_pd(vj[0], _mm512_loadu_pd(sc.ux.as_ptr().add(n))) } else { vj[0] };
+                let kind_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, kinds.as_ptr().cast());
+                let t = _mm256_add_epi32(_mm256_loadu_si256(sc.row_i.as_ptr().add(n).cast()), kind_j);
+                let a = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, a_tab);
                 let d = [
                     _mm512_loadu_pd(sc.d[0].as_ptr().add(n)),
                     _mm512_loadu_pd(sc.d[1].as_ptr().add(n)),
                     _mm512_loadu_pd(sc.d[2].as_ptr().add(n)),
                 ];
-                let vi = [
-                    _mm512_loadu_pd(sc.vi[0].as_ptr().add(n)),
-                    _mm512_loadu_pd(sc.vi[1].as_ptr().add(n)),
-                    _mm512_loadu_pd(sc.vi[2].as_ptr().add(n)),
-                ];
-                let ev = _mm512_add_pd(
-                    _mm512_add_pd(
-                        _mm512_mul_pd(d[0], _mm512_sub_pd(vi[0], vjx)),
-                        _mm512_mul_pd(d[1], _mm512_sub_pd(vi[1], vj[1])),
-                    ),
-                    _mm512_mul_pd(d[2], _mm512_sub_pd(vi[2], vj[2])),
-                );
-                let kind_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, kinds.as_ptr().cast());
-                let t = _mm256_add_epi32(_mm256_loadu_si256(sc.row_i.as_ptr().add(n).cast()), kind_j);
-                let a = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, a_tab);
-                let g = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, g_tab);
-                let s = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, s_tab);
-                let tag_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, tag.cast());
-                let tag_i = _mm256_loadu_si256(sc.tag_i.as_ptr().add(n).cast());
-                let theta =
-                    pair_noise_x8(inp.seed, inp.step, _mm256_min_epu32(tag_i, tag_j), _mm256_max_epu32(tag_i, tag_j));
                 let r2 = _mm512_loadu_pd(sc.r2.as_ptr().add(n));
                 let r = _mm512_sqrt_pd(r2);
                 let inv_r = _mm512_div_pd(one, r);
                 let w = _mm512_sub_pd(one, _mm512_mul_pd(r, inv_rc));
                 let fc = _mm512_mul_pd(_mm512_mul_pd(a, w), inv_r);
-                let neg_g = _mm512_xor_pd(g, _mm512_set1_pd(-0.0));
-                let fd = _mm512_mul_pd(
-                    _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(neg_g, w), w), ev), inv_r),
-                    inv_r,
-                );
-                let fr = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(s, w), theta), inv_sqrt_dt), inv_r);
+                let (fd, fr) = if thermo {
+                    let j3 = _mm256_add_epi32(_mm256_add_epi32(jv, jv), jv);
+                    let vj = [
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel),
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(1)),
+                        _mm512_mask_i32gather_pd::<8>(zero, lanes, j3, vel.add(2)),
+                    ];
+                    let vjx = if SHEAR { _mm512_add_pd(vj[0], _mm512_loadu_pd(sc.ux.as_ptr().add(n))) } else { vj[0] };
+                    let vi = [
+                        _mm512_loadu_pd(sc.vi[0].as_ptr().add(n)),
+                        _mm512_loadu_pd(sc.vi[1].as_ptr().add(n)),
+                        _mm512_loadu_pd(sc.vi[2].as_ptr().add(n)),
+                    ];
+                    let ev = _mm512_add_pd(
+                        _mm512_add_pd(
+                            _mm512_mul_pd(d[0], _mm512_sub_pd(vi[0], vjx)),
+                            _mm512_mul_pd(d[1], _mm512_sub_pd(vi[1], vj[1])),
+                        ),
+                        _mm512_mul_pd(d[2], _mm512_sub_pd(vi[2], vj[2])),
+                    );
+                    let g = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, g_tab);
+                    let s = _mm512_mask_i32gather_pd::<8>(zero, lanes, t, s_tab);
+                    let tag_j = _mm256_mmask_i32gather_epi32::<4>(zi, lanes, jv, tag.cast());
+                    let tag_i = _mm256_loadu_si256(sc.tag_i.as_ptr().add(n).cast());
+                    let theta = pair_noise_x8(
+                        inp.seed,
+                        inp.step,
+                        _mm256_min_epu32(tag_i, tag_j),
+                        _mm256_max_epu32(tag_i, tag_j),
+                    );
+                    let neg_g = _mm512_xor_pd(g, _mm512_set1_pd(-0.0));
+                    let fd = _mm512_mul_pd(
+                        _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(neg_g, w), w), ev), inv_r),
+                        inv_r,
+                    );
+                    let fr =
+                        _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(s, w), theta), inv_sqrt_dt), inv_r);
+                    (fd, fr)
+                } else {
+                    (zero, zero)
+                };
                 let sum = _mm512_add_pd(_mm512_add_pd(fc, fd), fr);
                 for c in 0..3 {
                     _mm512_storeu_pd(sc.f[c].as_mut_ptr().add(n), _mm512_mul_pd(sum, d[c]));

@@ -79,3 +79,14 @@ pub fn start_on_profile(sys: &mut System, rate: f64) {
         p.vel[i][0] += rate * (p.pos[i][2] - 0.5 * lz);
     }
 }
+
+/// Positions and velocities by tag, as bits: equal only for the same trajectory to the last bit.
+pub fn snapshot(sim: &Simulation) -> Vec<[u64; 6]> {
+    let p = &sim.system.particles;
+    let mut out = vec![[0u64; 6]; p.len()];
+    for i in 0..p.len() {
+        let (r, v) = (p.pos[i], p.vel[i]);
+        out[p.tag[i] as usize] = [r[0], r[1], r[2], v[0], v[1], v[2]].map(f64::to_bits);
+    }
+    out
+}

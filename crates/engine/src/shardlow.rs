@@ -1,0 +1,400 @@
+//! The DPD thermostat as a splitting step of its own (Shardlow 2003; Peters 2004): before each
+//! velocity-Verlet step of the conservative forces, every pair within the cutoff has the
+//! component of its relative velocity along r̂ updated by the exact solution of its pairwise
+//! Ornstein–Uhlenbeck process, one pair after another.
+//!
+//! For a pair at distance r < rc (r̂ from j to i, w = 1 − r/rc, reduced mass μ = m_i m_j /
+//! (m_i + m_j), u = r̂·v_ij with v_ij the relative velocity of the image pair, as the pair force
+//! sees it under Lees–Edwards shear):
+//!
+//! ```text
+//! du = −(γ w²/μ) u dt + (σ w/μ) dW,  σ² = 2 γ kBT   (the DPD dissipative and random forces)
+//! u' = c u + √((1 − c²) kBT/μ) θ,    c = exp(−γ w² dt/μ)
+//! v_i += (μ/m_i) (u' − u) r̂,   v_j −= (μ/m_j) (u' − u) r̂
+//! ```
+//!
+//! with θ of zero mean and unit variance ([`crate::noise::pair_noise`], keyed by the step). Each
+//! update conserves momentum exactly and keeps ⟨u²⟩ = kBT/μ whatever dt, so the thermostat adds
+//! no time-step error of its own to the kinetic temperature: what remains is the conservative
+//! dynamics' (the Groot–Warren integrator's dissipative force sees a lagged velocity, and its
+//! temperature rises with dt). Pairs run in the neighbour list's order within a slab, and slabs
+//! of one parity at once ([`NeighbourList::phased`]): the result is the same for any thread
+//! count. The impulses' virial Σ r_ij ⊗ Δp_ij / dt is tallied (split into its dissipative part,
+//! μ (c − 1) u, and its random part) so that the pressure tensor keeps the thermostat's stress.
+//!
+//! Units: lengths in rc, energies in kBT, times in τ0, masses in m.
+
+use crate::cpu::Simd;
+use crate::neighbour::{NeighbourList, Slab};
+use crate::noise::{LANES, pair_noise_lanes};
+use crate::pbc::PeriodicBox;
+use crate::tensor::Sym3;
+
+/// The pairs the sweep thermostats and their coefficients.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    n_types: usize,
+    cutoff: f64,
+    kt: f64,
+    /// γ per type pair (0 for pairs left to the pair force).
+    gamma: Vec<f64>,
+    /// 1/m per type.
+    inv_mass: Vec<f64>,
+}
+
+/// What the sweep adds to the virial W = Σ r_ij ⊗ Δp_ij / dt.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SweepTally {
+    /// Virial of the dissipative part of the impulses.
+    pub dissipative: Sym3,
+    /// Virial of the random part of the impulses.
+    pub random: Sym3,
+}
+
+/// Everything one sweep reads besides the velocities it updates.
+pub struct SweepInputs<'a> {
+    /// The periodic box (with its Lees–Edwards state at the sweep's step).
+    pub bx: &'a PeriodicBox,
+    /// Positions.
+    pub pos: &'a [[f64; 3]],
+    /// Type of each particle.
+    pub kind: &'a [u16],
+    /// Tag of each particle (keys the noise).
+    pub tag: &'a [u32],
+    /// Step number (keys the noise).
+    pub step: u64,
+    /// Run seed (keys the noise).
+    pub seed: u64,
+    /// Time step (τ0).
+    pub dt: f64,
+}
+
+/// Raw velocity pointer shared by the slab tasks of one phase; tasks running together never
+/// touch the same particle ([`NeighbourList::phased`]).
+struct SharedVelocities(*mut [f64; 3]);
+unsafe impl Sync for SharedVelocities {}
+unsafe impl Send for SharedVelocities {}
+
+impl Sweep {
+    /// A sweep over the type pairs with `gamma[ti * n_types + tj] > 0` at temperature `kt`
+    /// within `cutoff`, for particles of masses `masses` (per type).
+    pub fn new(gamma: Vec<f64>, masses: &[f64], cutoff: f64, kt: f64) -> Self {
+        let n_types = masses.len();
+        assert_eq!(gamma.len(), n_types * n_types, "one γ per type pair");
+        Self { n_types, cutoff, kt, gamma, inv_mass: masses.iter().map(|m| 1.0 / m).collect() }
+    }
+
+    /// Whether some type pair is thermostatted by the sweep.
+    pub fn is_active(&self) -> bool {
+        self.gamma.iter().any(|&g| g > 0.0)
+    }
+
+    /// Updates `vel` pair by pair; returns the impulses' virial when `measure` (else zeros).
+    pub fn apply(
+        &self,
+        level: Simd,
+        nl: &NeighbourList,
+        inp: &SweepInputs,
+        vel: &mut [[f64; 3]],
+        measure: bool,
+    ) -> SweepTally {
+        let n = inp.pos.len();
+        assert!(inp.kind.len() == n && inp.tag.len() == n && vel.len() == n);
+        assert_eq!(nl.positions_at_build().len(), n, "the neighbour list is out of date");
+        assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
+        let shared = SharedVelocities(vel.as_mut_ptr());
+        let avx2 = level >= Simd::Avx2 && crate::cpu::detected() >= Simd::Avx2;
+        let tallies = nl.phased(|slab| match (measure, avx2) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: AVX2 was detected on this CPU.
+            (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared) },
+            (true, _) => self.slab::<true, false>(slab, nl, inp, &shared),
+            (false, _) => self.slab::<false, false>(slab, nl, inp, &shared),
+        });
+        let mut total = SweepTally::default();
+        for t in &tallies {
+            total.dissipative += t.dissipative;
+            total.random += t.random;
+        }
+        total
+    }
+
+    /// [`Self::slab`] compiled for AVX2 (no fused multiply-add is formed, so the results are
+    /// the baseline build's, bit for bit).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn slab_avx2<const MEASURE: bool>(
+        &self,
+        slab: &Slab,
+        nl: &NeighbourList,
+        inp: &SweepInputs,
+        shared: &SharedVelocities,
+    ) -> SweepTally {
+        self.slab::<MEASURE, true>(slab, nl, inp, shared)
+    }
+
+    /// One slab's pairs, particle by particle in cell order, each particle's pairs in list
+    /// order, in batches of consecutive particles holding at least [`BATCH`] pairs, in four
+    /// passes per batch: (1) keep each particle's partners within the cutoff (branch-free
+    /// compaction) and look up their coefficients, (2) each pair's decay c and noise amplitude, which depend on the geometry
+    /// only (vectorised), (3) the noise, [`LANES`] pairs at a time, (4) the velocity updates,
+    /// one pair after another. Batching changes no result: the updates run in the same order.
+    #[inline(always)]
+    fn slab<const MEASURE: bool, const AVX2: bool>(
+        &self,
+        slab: &Slab,
+        nl: &NeighbourList,
+        inp: &SweepInputs,
+        shared: &SharedVelocities,
+    ) -> SweepTally {
+        let rc = self.cutoff;
+        let rc2 = rc * rc;
+        let inv_rc = 1.0 / rc;
+        let u_shear = inp.bx.shear_velocity();
+        let nt = self.n_types;
+        let order = &nl.cell_order()[slab.members.clone()];
+        let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
+        // A batch stops growing once it holds BATCH pairs; its last particle may add up to
+        // max_nbrs (all written, not all kept), and pass 3 reads LANES past the end.
+        let mut sc = Scratch::new(BATCH + max_nbrs + LANES);
+        // The batch's particles i with pairs, each with the end of its pairs in the scratch.
+        let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
+        let mut tally = SweepTally::default();
+        let v = shared.0;
+        let mut next = 0;
+        while next < order.len() {
+            // Pass 1.
+            segments.clear();
+            let mut m = 0;
+            while next < order.len() && m < BATCH {
+                let k = next;
+                next += 1;
+                let i = order[k] as usize;
+                let pi = inp.pos[i];
+                let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
+                let start = m;
+                // The same loop twice: for a particle whose partners all lie in the box's own
+                // image (most of them) r_i − r_j is already the minimum image.
+                macro_rules! compact {
+                    ($separation:expr) => {
+                        for &j in nbrs {
+                            // SAFETY: neighbour indices are below the particle count (checked
+                            // in `apply`), and m < BATCH + (neighbours of i seen so far) ≤ the
+                            // scratch length.
+                            unsafe {
+                                let pj = *inp.pos.get_unchecked(j as usize);
+                                let (d, nz): ([f64; 3], f64) =
+                                    $separation([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
+                                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                                *sc.j.get_unchecked_mut(m) = j;
+                                *sc.d[0].get_unchecked_mut(m) = d[0];
+                                *sc.d[1].get_unchecked_mut(m) = d[1];
+                                *sc.d[2].get_unchecked_mut(m) = d[2];
+                                *sc.r2.get_unchecked_mut(m) = r2;
+                                *sc.nz.get_unchecked_mut(m) = nz;
+                                m += (r2 < rc2 && r2 > 0.0) as usize;
+                            }
+                        }
+                    };
+                }
+                if slab.plain[k] {
+                    compact!(|d| (d, 0.0));
+                } else {
+                    compact!(|d| inp.bx.minimum_image_with_count(d));
+                }
+                if m > start {
+                    segments.push((i, m));
+                }
+            }
+            // The kept pairs' coefficients by type, and their noise keys. A pair the sweep
+            // leaves to the pair force has γ = 0, hence c = 1 and no impulse.
+            let mut first = 0;
+            for &(i, end) in &segments {
+                let ti = inp.kind[i] as usize * nt;
+                let im_i = self.inv_mass[inp.kind[i] as usize];
+                let tag_i = inp.tag[i];
+                for n in first..end {
+                    let j = sc.j[n] as usize;
+                    let kind_j = inp.kind[j] as usize;
+                    sc.g[n] = self.gamma[ti + kind_j];
+                    sc.im_i[n] = im_i;
+                    sc.im_j[n] = self.inv_mass[kind_j];
+                    let tag_j = inp.tag[j];
+                    sc.lo[n] = tag_i.min(tag_j);
+                    sc.hi[n] = tag_i.max(tag_j);
+                }
+                first = end;
+            }
+            if m == 0 {
+                continue;
+            }
+            // Pass 2.
+            sc.coefficients(m, inv_rc, inp.dt, self.kt);
+            // Pass 3.
+            for c in (0..m).step_by(LANES) {
+                let l: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
+                let h: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
+                let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 {
+                    // SAFETY: AVX2 is only requested by the AVX2 entry point, called after
+                    // detecting the feature.
+                    unsafe { crate::noise::pair_noise_lanes_avx2(inp.seed, inp.step, l, h, out) };
+                    continue;
+                }
+                pair_noise_lanes(inp.seed, inp.step, l, h, out);
+            }
+            // Pass 4.
+            let mut first = 0;
+            for &(i, end) in &segments {
+                // SAFETY: i and its partners are below the particle count (checked in `apply`)
+                // and belong to this slab or the next, which no task running at the same time
+                // touches; no partner is i itself.
+                let mut vi = unsafe { *v.add(i) };
+                for n in first..end {
+                    let e = [sc.e[0][n], sc.e[1][n], sc.e[2][n]];
+                    let (im_i, im_j) = (sc.im_i[n], sc.im_j[n]);
+                    let vj = unsafe { &mut *v.add(sc.j[n] as usize) };
+                    let u =
+                        e[0] * (vi[0] - vj[0] - sc.nz[n] * u_shear) + e[1] * (vi[1] - vj[1]) + e[2] * (vi[2] - vj[2]);
+                    let (dp_d, dp_r) = (sc.kd[n] * u, sc.kr[n] * sc.theta[n]);
+                    let dp = dp_d + dp_r;
+                    for q in 0..3 {
+                        vi[q] += dp * im_i * e[q];
+                        vj[q] -= dp * im_j * e[q];
+                    }
+                    if MEASURE {
+                        // r_ij ⊗ Δp r̂ / dt = (Δp / (r dt)) r_ij ⊗ r_ij.
+                        let d = [sc.d[0][n], sc.d[1][n], sc.d[2][n]];
+                        tally.dissipative.add_outer(d, dp_d * sc.per[n]);
+                        tally.random.add_outer(d, dp_r * sc.per[n]);
+                    }
+                }
+                // SAFETY: as above.
+                unsafe { *v.add(i) = vi };
+                first = end;
+            }
+        }
+        tally
+    }
+}
+
+/// Pairs within the cutoff that a batch collects before its vectorised passes.
+const BATCH: usize = 64;
+
+/// Per-batch work arrays of the sweep, one entry per pair (and [`LANES`] spare).
+struct Scratch {
+    j: Vec<u32>,
+    d: [Vec<f64>; 3],
+    e: [Vec<f64>; 3],
+    r2: Vec<f64>,
+    nz: Vec<f64>,
+    g: Vec<f64>,
+    im_i: Vec<f64>,
+    im_j: Vec<f64>,
+    kd: Vec<f64>,
+    kr: Vec<f64>,
+    per: Vec<f64>,
+    lo: Vec<u32>,
+    hi: Vec<u32>,
+    theta: Vec<f64>,
+}
+
+impl Scratch {
+    /// Pass 2 of the sweep over the first `m` pairs: unit vectors, the dissipative factor
+    /// μ (c − 1) and the noise amplitude μ √((1 − c²) kBT/μ), and 1/(r dt) for the virial.
+    /// Every slice is cut to `m` first, so that the loop runs without bounds checks and
+    /// vectorises.
+    #[inline(always)]
+    fn coefficients(&mut self, m: usize, inv_rc: f64, dt: f64, kt: f64) {
+        let (r2, im_i, im_j, g) = (&self.r2[..m], &self.im_i[..m], &self.im_j[..m], &self.g[..m]);
+        let [d0, d1, d2] = &self.d;
+        let (d0, d1, d2) = (&d0[..m], &d1[..m], &d2[..m]);
+        let [e0, e1, e2] = &mut self.e;
+        let (e0, e1, e2) = (&mut e0[..m], &mut e1[..m], &mut e2[..m]);
+        let (kd, kr, per) = (&mut self.kd[..m], &mut self.kr[..m], &mut self.per[..m]);
+        let inv_dt = 1.0 / dt;
+        for n in 0..m {
+            let r = r2[n].sqrt();
+            let inv_r = 1.0 / r;
+            let w = 1.0 - r * inv_rc;
+            let mu = 1.0 / (im_i[n] + im_j[n]);
+            let c = exp_neg(g[n] * w * w * dt / mu);
+            e0[n] = d0[n] * inv_r;
+            e1[n] = d1[n] * inv_r;
+            e2[n] = d2[n] * inv_r;
+            kd[n] = mu * (c - 1.0);
+            kr[n] = ((1.0 - c) * (1.0 + c) * kt * mu).sqrt();
+            per[n] = inv_r * inv_dt;
+        }
+    }
+
+    fn new(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self {
+            j: vec![0; n],
+            d: [z(), z(), z()],
+            e: [z(), z(), z()],
+            r2: z(),
+            nz: z(),
+            g: z(),
+            im_i: z(),
+            im_j: z(),
+            kd: z(),
+            kr: z(),
+            per: z(),
+            lo: vec![0; n],
+            hi: vec![0; n],
+            theta: z(),
+        }
+    }
+}
+
+/// e^(−a) for a ≥ 0 (to a relative 2·10⁻¹⁵; 0 below e^−700) in plain arithmetic that the
+/// compiler can vectorise, unlike a call of `f64::exp`: e^−a = 2^k e^r with k the integer
+/// nearest −a/ln 2, |r| ≤ ln 2 / 2, e^r by its Taylor series to r¹³, and 2^k built from its
+/// bits.
+#[inline(always)]
+fn exp_neg(a: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    // ln 2 in two parts (Cody–Waite), the first exact in few bits, so that k ln 2 is exact.
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // 1.5 · 2^52: adding it rounds to an integer held in the low bits of the sum.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let x = -a.min(700.0);
+    let t = x * LOG2E + ROUND;
+    let k = t - ROUND;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // Horner on 1/n!, n = 13 … 0.
+    let mut p = 1.0 / 6_227_020_800.0;
+    for f in
+        [479_001_600.0, 39_916_800.0, 3_628_800.0, 362_880.0, 40_320.0, 5_040.0, 720.0, 120.0, 24.0, 6.0, 2.0, 1.0, 1.0]
+    {
+        p = p * r + 1.0 / f;
+    }
+    // 2^k: the low 12 bits of t's bits hold k (mod 4096); k + 1023 ∈ [1, 2046] here.
+    let two_k = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
+    p * two_k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_neg_matches_the_library_exponential() {
+        let mut worst: f64 = 0.0;
+        for k in 0..200_000 {
+            let a = 700.0 * (k as f64 / 200_000.0).powi(3);
+            let want = (-a).exp();
+            worst = worst.max(((exp_neg(a) - want) / want).abs());
+        }
+        assert!(worst < 2e-15, "worst relative error {worst:e}");
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert!(exp_neg(1e6) < 1e-303 && exp_neg(1e6) > 0.0);
+    }
+}
