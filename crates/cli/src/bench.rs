@@ -76,6 +76,9 @@ pub struct BenchArgs {
     /// `shardlow` (an exact pairwise thermostat step before each step).
     #[arg(long, default_value = "velocity-verlet", value_parser = parse_integrator)]
     integrator: Integrator,
+    /// Substeps of the bond forces per step (r-RESPA; 1 = none).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    bond_substeps: u32,
 }
 
 fn parse_integrator(name: &str) -> Result<Integrator, String> {
@@ -90,6 +93,7 @@ struct BenchResult {
     steps: u64,
     dt: f64,
     integrator: Integrator,
+    bond_substeps: u32,
     threads: usize,
     shear_rate: f64,
     wall_s: f64,
@@ -133,6 +137,7 @@ pub fn build(args: &BenchArgs) -> Result<Simulation> {
     let settings = Settings {
         dt: args.dt,
         integrator: args.integrator,
+        bond_substeps: args.bond_substeps,
         seed,
         threads,
         skin,
@@ -197,6 +202,7 @@ fn time_biofilm(args: &BenchArgs) -> Result<()> {
     config.run.skin = args.skin;
     config.run.dt = args.dt;
     config.run.integrator = args.integrator;
+    config.run.bond_substeps = args.bond_substeps;
     config.validate()?;
     let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
     let mut tally = Tally::default();
@@ -234,6 +240,7 @@ fn report(
         steps: args.steps,
         dt: args.dt,
         integrator: args.integrator,
+        bond_substeps: args.bond_substeps,
         threads: args.threads,
         shear_rate: args.shear,
         wall_s: wall,

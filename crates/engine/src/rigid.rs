@@ -295,10 +295,15 @@ impl RigidBody {
 
     /// Half kick of length `h`: V += h F / M and p += 2h S(q) τ_body.
     pub fn kick(&mut self, h: f64) {
+        self.kick_with(h, self.force, self.torque);
+    }
+
+    /// [`Self::kick`] by a given force and torque (a part of the body's, such as its bonds').
+    pub fn kick_with(&mut self, h: f64, force: Vec3, torque: Vec3) {
         for k in 0..3 {
-            self.vel[k] += h * self.force[k] / self.mass;
+            self.vel[k] += h * force[k] / self.mass;
         }
-        let tb = matvec_t(&rotation_matrix(self.quat), self.torque);
+        let tb = matvec_t(&rotation_matrix(self.quat), torque);
         let dp = quat_vec(self.quat, tb);
         for k in 0..4 {
             self.conjqm[k] += 2.0 * h * dp[k];
@@ -354,13 +359,23 @@ impl RigidBody {
     /// virial correction −Σ s ⊗ f (s = bead position relative to the centre of mass), which
     /// turns the bead virial into the molecular one.
     pub fn gather_forces(&mut self, p: &Particles) -> Sym3 {
+        let (f, t, virial) = self.sum_forces(p, &p.force);
+        self.force = f;
+        self.torque = t;
+        virial
+    }
+
+    /// The force, torque and virial correction (as [`Self::gather_forces`]) of the bead forces
+    /// `force` (by storage index), without storing them: for a part of the forces, such as the
+    /// bonds' in a multiple-time-step substep.
+    pub fn sum_forces(&self, p: &Particles, force: &[[f64; 3]]) -> (Vec3, Vec3, Sym3) {
         let rot = rotation_matrix(self.quat);
         let (mut f, mut t) = ([0.0; 3], [0.0; 3]);
         let mut virial = Sym3::default();
         for (&tag, d) in self.members.iter().zip(&self.offsets) {
             let i = p.index_of(tag);
             let s = matvec(&rot, *d);
-            let fi = p.force[i];
+            let fi = force[i];
             let tau = cross(s, fi);
             for k in 0..3 {
                 f[k] += fi[k];
@@ -368,9 +383,7 @@ impl RigidBody {
             }
             virial.add_sym_outer(s.map(|x| -x), fi);
         }
-        self.force = f;
-        self.torque = t;
-        virial
+        (f, t, virial)
     }
 }
 

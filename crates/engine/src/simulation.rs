@@ -23,6 +23,7 @@
 //! oscillatory shear that frame accelerates, so such a particle misses the frame's acceleration
 //! γ0 ω² Lz for at most a rebuild interval (a few steps).
 
+use crate::bonds::BondTally;
 use crate::cpu::{self, Choice, Kernels, Simd};
 use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
@@ -52,6 +53,11 @@ pub struct Settings {
     pub lambda: f64,
     /// Verlet skin (rc).
     pub skin: f64,
+    /// Substeps of the bond forces per step (r-RESPA, Tuckerman et al. 1992): with n > 1 the
+    /// pair forces kick the velocities at the step's start and end as usual, and inside the
+    /// step n velocity-Verlet substeps of dt/n integrate the bonds (stiff crosslinks) alone.
+    /// 1 is plain velocity Verlet.
+    pub bond_substeps: u32,
     /// Seed of the pair noise.
     pub seed: u64,
     /// Worker threads (results do not depend on it).
@@ -71,6 +77,7 @@ impl Default for Settings {
             integrator: Integrator::VelocityVerlet,
             lambda: 0.5,
             skin: 0.3,
+            bond_substeps: 1,
             seed: 1,
             threads: 1,
             bonded_pairs_interact: true,
@@ -172,6 +179,9 @@ impl Settings {
         if self.threads == 0 {
             return Err(EngineError::invalid("threads", self.threads, "at least 1"));
         }
+        if self.bond_substeps == 0 {
+            return Err(EngineError::invalid("bond_substeps", self.bond_substeps, "at least 1"));
+        }
         self.shear.validate()
     }
 }
@@ -191,6 +201,9 @@ pub struct Simulation {
     pool: Arc<rayon::ThreadPool>,
     built_bond_generation: u64,
     predicted: Vec<[f64; 3]>,
+    /// With bond substeps, the bond forces at the current positions (the particles' `force`
+    /// then holds the pair forces alone).
+    fast: Vec<[f64; 3]>,
     may_exclude: Vec<bool>,
     virials: Virials,
     energies: Energies,
@@ -344,6 +357,7 @@ impl Simulation {
             pool: Arc::new(pool),
             built_bond_generation: u64::MAX,
             predicted: Vec::new(),
+            fast: Vec::new(),
             may_exclude: Vec::new(),
             virials: Virials::default(),
             energies: Energies::default(),
@@ -425,6 +439,7 @@ impl Simulation {
             step: self.step,
             rebuilds: self.nl.rebuilds(),
             shear: self.settings.shear,
+            bond_substeps: self.settings.bond_substeps,
         }
     }
 
@@ -437,6 +452,14 @@ impl Simulation {
     /// the capture, and the build count restored. The box's offset and jump are set from the
     /// saved protocol at t = step · dt, as every step sets them (the saved bits for the run's dt).
     pub fn from_state(state: SimulationState, dpd: DpdForce, settings: Settings) -> Result<Self, EngineError> {
+        if state.bond_substeps != settings.bond_substeps {
+            // The saved forces are the pair forces alone with substeps, all forces without.
+            return Err(EngineError::invalid(
+                "bond_substeps",
+                settings.bond_substeps,
+                format!("the checkpoint's {} (its forces were saved for that integration)", state.bond_substeps),
+            ));
+        }
         let system = System::from_state(state.system)?;
         let settings = Settings { shear: state.shear, ..settings };
         let mut sim = Self::assemble(system, dpd, settings, state.step)?;
@@ -563,73 +586,47 @@ impl Simulation {
             sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure)
         });
         let inv_mass: Vec<f64> = sys.types.iter().map(|t| 1.0 / t.mass).collect();
-        // 1. Half kick and drift of free particles; the first particle (by storage index) that
-        // moves more than the skin in one step, or to a non-finite place, stops the run.
-        let p = &mut sys.particles;
+        // 1. Half kick and drift of free particles (with bond substeps, the half kick by the
+        // pair forces alone and the substeps); the first particle (by storage index) that moves
+        // farther than cutoff + skin in one step, or to a non-finite place, stops the run.
+        let substeps = self.settings.bond_substeps;
         let at_build = self.nl.positions_at_build();
-        let same_count = at_build.len() == p.len();
+        let same_count = at_build.len() == sys.particles.len();
         // Strain since the last build, for displacements relative to the affine flow.
         let strain_next = self.settings.shear.at((self.step + 1) as f64 * dt).0;
         let dg = strain_next - self.strain_at_build;
         let half_lz = 0.5 * sys.bx.lengths()[2];
-        // The first particle (by storage index) that moved too far in one step, and the two
-        // largest displacements since the last neighbour-list build.
-        let (bad, top) = p
-            .pos
-            .par_iter_mut()
-            .zip(p.vel.par_iter_mut())
-            .zip(p.force.par_iter())
-            .zip(p.kind.par_iter().zip(p.body.par_iter()))
-            .enumerate()
-            .with_min_len(2048)
-            .fold(
-                || (None::<usize>, Top2::default()),
-                |(bad, top), (i, (((r, v), f), (&kind, &body)))| {
-                    if body != NO_BODY {
-                        return (bad, top);
-                    }
-                    let im = inv_mass[kind as usize];
-                    let mut d2 = 0.0;
-                    for k in 0..3 {
-                        v[k] += h * f[k] * im;
-                        let d = dt * v[k];
-                        r[k] += d;
-                        d2 += d * d;
-                    }
-                    let bad = if d2 < jump2 { bad } else { bad.or(Some(i)) };
-                    let top = if same_count {
-                        let q = at_build[i];
-                        top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
-                    } else {
-                        top
-                    };
-                    (bad, top)
-                },
-            )
-            .reduce(
-                || (None, Top2::default()),
-                |a, b| {
-                    let bad = match (a.0, b.0) {
-                        (Some(x), Some(y)) => Some(x.min(y)),
-                        (x, y) => x.or(y),
-                    };
-                    (bad, a.1.merge(b.1))
-                },
-            );
+        let p = &mut sys.particles;
+        let motion = Motion { inv_mass: &inv_mass, dt, jump2, dg, half_lz };
+        let drift = if substeps == 1 { dt } else { 0.0 };
+        let top_from = (same_count && substeps == 1).then_some(at_build);
+        let (bad, top) = motion.kick_drift(&mut p.pos, &mut p.vel, &p.force, &p.kind, &p.body, h, drift, top_from);
         if let Some(i) = bad {
             return Err(self.blow_up(i));
         }
-        // The Lees–Edwards state of the new step (before the bodies place their beads).
-        if self.settings.shear != Shear::None {
-            let (strain, rate) = self.settings.shear.at((self.step + 1) as f64 * dt);
-            sys.bx.set_shear(strain, rate);
-            self.strain = strain;
-        }
-        for b in &mut sys.bodies {
-            b.kick(h);
-            b.drift(dt);
-            b.place_members(&sys.bx, &mut sys.particles);
-        }
+        let top = if substeps == 1 {
+            // The Lees–Edwards state of the new step (before the bodies place their beads).
+            if self.settings.shear != Shear::None {
+                let (strain, rate) = self.settings.shear.at((self.step + 1) as f64 * dt);
+                sys.bx.set_shear(strain, rate);
+                self.strain = strain;
+            }
+            for b in &mut sys.bodies {
+                b.kick(h);
+                b.drift(dt);
+                b.place_members(&sys.bx, &mut sys.particles);
+            }
+            top
+        } else {
+            for b in &mut sys.bodies {
+                b.kick(h);
+            }
+            match self.bond_substeps(&inv_mass, jump2, dg, half_lz) {
+                (Some(i), _) => return Err(self.blow_up(i)),
+                (None, top) => top,
+            }
+        };
+        let sys = &mut self.system;
         for b in &sys.bodies {
             let d2: f64 = b.vel.iter().map(|v| (v * dt).powi(2)).sum();
             if d2.is_nan() || d2 >= jump2 {
@@ -760,17 +757,29 @@ impl Simulation {
         self.strain_at_build = self.strain;
     }
 
+    /// The forces of the current step into the particles' `force` and the bodies' force and
+    /// torque: all of them, or with bond substeps the pair forces alone (the bonds' are then
+    /// evaluated for the virial and energies only, when `measure`).
     fn compute_forces(&mut self, measure: bool) {
+        let substeps = self.settings.bond_substeps > 1;
         let sys = &mut self.system;
         let mut force = std::mem::take(&mut sys.particles.force);
         force.par_iter_mut().with_min_len(4096).for_each(|f| *f = [0.0; 3]);
         let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step);
         let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
-        let bonds = sys.bonds.compute(&sys.bx, &sys.particles, &mut force);
+        let mut bonds =
+            if substeps { BondTally::default() } else { sys.bonds.compute(&sys.bx, &sys.particles, &mut force) };
         sys.particles.force = force;
         let mut rigid = Sym3::default();
         for b in &mut sys.bodies {
             rigid += b.gather_forces(&sys.particles);
+        }
+        if substeps && measure {
+            bonds = self.compute_bonds();
+            let sys = &self.system;
+            for b in &sys.bodies {
+                rigid += b.sum_forces(&sys.particles, &self.fast).2;
+            }
         }
         if measure {
             self.virials = Virials {
@@ -782,5 +791,139 @@ impl Simulation {
             };
             self.energies = Energies { pair: pair.energy, bonds: bonds.energy };
         }
+    }
+
+    /// The bond forces at the current positions into `fast`.
+    fn compute_bonds(&mut self) -> BondTally {
+        let sys = &self.system;
+        self.fast.clear();
+        self.fast.resize(sys.particles.len(), [0.0; 3]);
+        sys.bonds.compute(&sys.bx, &sys.particles, &mut self.fast)
+    }
+
+    /// r-RESPA's inner loop ([`Settings::bond_substeps`] = n): n velocity-Verlet substeps of
+    /// dt/n under the bond forces alone, for the free particles and the bodies, with the box's
+    /// Lees–Edwards state set at each substep's time. Returns the first particle (by storage
+    /// index) found moving too far, or the two largest displacements since the last build at
+    /// the end of the step.
+    fn bond_substeps(&mut self, inv_mass: &[f64], jump2: f64, dg: f64, half_lz: f64) -> (Option<usize>, Top2) {
+        let n = self.settings.bond_substeps;
+        let dt = self.settings.dt;
+        let delta = dt / n as f64;
+        let hd = 0.5 * delta;
+        let motion = Motion { inv_mass, dt, jump2, dg, half_lz };
+        self.compute_bonds();
+        let mut top = Top2::default();
+        for k in 0..n {
+            let sys = &mut self.system;
+            let at_build = self.nl.positions_at_build();
+            let p = &mut sys.particles;
+            let top_from = (k + 1 == n && at_build.len() == p.len()).then_some(at_build);
+            let (bad, t) = motion.kick_drift(&mut p.pos, &mut p.vel, &self.fast, &p.kind, &p.body, hd, delta, top_from);
+            if bad.is_some() {
+                return (bad, t);
+            }
+            top = t;
+            for b in &mut sys.bodies {
+                let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
+                b.kick_with(hd, f, t);
+                b.drift(delta);
+            }
+            if self.settings.shear != Shear::None {
+                let time = (self.step as f64 + (k + 1) as f64 / n as f64) * dt;
+                let (strain, rate) = self.settings.shear.at(time);
+                sys.bx.set_shear(strain, rate);
+                self.strain = strain;
+            }
+            for b in &sys.bodies {
+                b.place_members(&sys.bx, &mut sys.particles);
+            }
+            self.compute_bonds();
+            let sys = &mut self.system;
+            let p = &mut sys.particles;
+            motion.kick_drift(&mut p.pos, &mut p.vel, &self.fast, &p.kind, &p.body, hd, 0.0, None);
+            for b in &mut sys.bodies {
+                let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
+                b.kick_with(hd, f, t);
+                b.place_members(&sys.bx, &mut sys.particles);
+            }
+        }
+        (None, top)
+    }
+}
+
+/// What a kick-and-drift pass over the free particles reads besides the particles.
+struct Motion<'a> {
+    /// 1/m per type.
+    inv_mass: &'a [f64],
+    /// The step dt (the blow-up test is on a whole step's move at the current velocity).
+    dt: f64,
+    /// The squared move in one step that counts as a blow-up.
+    jump2: f64,
+    /// Strain since the last build.
+    dg: f64,
+    /// Half the box height.
+    half_lz: f64,
+}
+
+impl Motion<'_> {
+    /// v += kick · f/m, then r += drift · v, for every free particle. Returns the first one
+    /// (by storage index) whose velocity would carry it farther than √jump2 in a step dt, or
+    /// that is not finite, and, given the positions at the last build, the two largest
+    /// displacements since then relative to the affine flow of strain `dg`.
+    #[allow(clippy::too_many_arguments)]
+    fn kick_drift(
+        &self,
+        pos: &mut [[f64; 3]],
+        vel: &mut [[f64; 3]],
+        force: &[[f64; 3]],
+        kind: &[u16],
+        body: &[u32],
+        kick: f64,
+        drift: f64,
+        at_build: Option<&[[f64; 3]]>,
+    ) -> (Option<usize>, Top2) {
+        let (dt, jump2, dg, half_lz) = (self.dt, self.jump2, self.dg, self.half_lz);
+        pos.par_iter_mut()
+            .zip(vel.par_iter_mut())
+            .zip(force.par_iter())
+            .zip(kind.par_iter().zip(body.par_iter()))
+            .enumerate()
+            .with_min_len(2048)
+            .fold(
+                || (None::<usize>, Top2::default()),
+                |(bad, top), (i, (((r, v), f), (&kind, &body)))| {
+                    if body != NO_BODY {
+                        return (bad, top);
+                    }
+                    let im = self.inv_mass[kind as usize];
+                    let mut d2 = 0.0;
+                    for k in 0..3 {
+                        v[k] += kick * f[k] * im;
+                        let d = dt * v[k];
+                        r[k] += drift * v[k];
+                        d2 += d * d;
+                    }
+                    let bad = if d2 < jump2 { bad } else { bad.or(Some(i)) };
+                    let top = match at_build {
+                        Some(at) => {
+                            let q = at[i];
+                            top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
+                        }
+                        None => top,
+                    };
+                    (bad, top)
+                },
+            )
+            .reduce(
+                || (None, Top2::default()),
+                |a, b| {
+                    let bad = match (a.0, b.0) {
+                        (Some(x), Some(y)) => Some(x.min(y)),
+                        (x, y) => x.or(y),
+                    };
+                    (bad, a.1.merge(b.1))
+                },
+            )
     }
 }

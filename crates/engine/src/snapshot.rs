@@ -93,6 +93,18 @@ pub struct SimulationState {
     pub rebuilds: u64,
     /// The Lees–Edwards protocol the simulation runs under.
     pub shear: Shear,
+    /// The bond substeps it ran with: with more than one, the saved forces are the pair forces
+    /// alone ([`crate::Settings::bond_substeps`]). Absent in older checkpoints: 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub bond_substeps: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+fn is_one(n: &u32) -> bool {
+    *n == 1
 }
 
 /// The error `e` with its field renamed to `field` (for the checks [`Bonds`] does itself).

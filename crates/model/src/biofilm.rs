@@ -16,6 +16,7 @@ fn engine_settings(config: &Config) -> Settings {
     Settings {
         dt: config.run.dt,
         integrator: config.run.integrator,
+        bond_substeps: config.run.bond_substeps,
         skin: config.run.skin,
         seed: config.run.seed,
         threads: config.run.threads,

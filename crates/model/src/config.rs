@@ -169,6 +169,10 @@ pub struct Run {
     /// its temperature rises with dt) or `shardlow` (an exact pairwise thermostat step of its
     /// own before each step, [`biofilm_engine::shardlow`]).
     pub integrator: Integrator,
+    /// Substeps of the bond forces (backbone and crosslinks) per step, r-RESPA
+    /// ([`biofilm_engine::Settings::bond_substeps`]): stiff crosslinks (K_CL = 300) widen under
+    /// velocity Verlet as dt grows, and n substeps integrate them on dt/n. 1 = none.
+    pub bond_substeps: u32,
     /// Settling before a fresh run (τ0): the fluid and chains relax around the bacteria with the
     /// shell repulsion raised to `settle_repulsion`, so that the rush into the solvent-free layer
     /// the builder leaves around each shell pushes no bead through it; then the clock starts at
@@ -294,6 +298,7 @@ impl Default for Run {
         Self {
             dt: 0.01,
             integrator: Integrator::VelocityVerlet,
+            bond_substeps: 1,
             settle: 1.0,
             settle_repulsion: 75.0,
             skin: 0.3,
@@ -572,6 +577,9 @@ impl Config {
         positive("crosslinks.attempt_frequency", x.attempt_frequency)?;
         let r = &self.run;
         positive("run.dt", r.dt)?;
+        if r.bond_substeps == 0 {
+            return Err(invalid("run.bond_substeps", r.bond_substeps, "at least 1 (1 = no substeps)"));
+        }
         non_negative("run.settle", r.settle)?;
         positive("run.settle_repulsion", r.settle_repulsion)?;
         positive("run.skin", r.skin)?;
@@ -752,6 +760,11 @@ impl Config {
                         "\"velocity-verlet\" (Groot–Warren with λ = ½, as LAMMPS pair dpd: the dissipative force sees a velocity half a step old, and T rises with dt: +0.4 % at 0.01, +3 % at 0.04 in the reference fluid) or \"shardlow\" (ours: the thermostat as an exact pairwise Ornstein–Uhlenbeck step of its own before each step, which adds no time-step error to T; pairs with a shell bead keep the force form)",
                     ),
                     (
+                        "bond_substeps",
+                        i64::from(self.run.bond_substeps).into(),
+                        "substeps of the bond forces per step (r-RESPA; ours): a K_CL = 300 crosslink widens by 2 % at dt = 0.01 and 5 % at 0.02 under one step, n substeps integrate the bonds on dt/n; 1 = none",
+                    ),
+                    (
                         "settle",
                         self.run.settle.into(),
                         "before a fresh run (τ0, 0 = none; ours): the fluid settles around the shells with their repulsion at settle_repulsion, so no bead is pushed inside; the clock then starts at 0",
@@ -842,6 +855,8 @@ mod tests {
             ("[bacteria]\nsticky_fraction = 1.5\n", "bacteria.sticky_fraction"),
             ("[box]\nlength = 8.0\n", "box.length"),
             ("[run]\ndt = 0.0\n", "run.dt"),
+            ("[run]\nbond_substeps = 0\n", "run.bond_substeps"),
+            ("[run]\nintegrator = \"leapfrog\"\n", "integrator"),
             ("[crosslinks]\ntau_g = 0.015\n", "crosslinks.tau_g"),
             ("[crosslinks]\nscheme = \"fast\"\n", "scheme"),
             ("[crosslinks]\nr_max = 2.0\n", "crosslinks.r_max"),

@@ -1,7 +1,8 @@
 //! The bonds against the time step: the crosslink-length distribution, N_pp and N_pb of the
 //! default biofilm at K_CL = 300, and the backbone-length distribution, for both integrators at
-//! several dt. A measurement for issue 13, not a check:
-//! `cargo test --release -p biofilm-model --test dt_bonds -- --ignored --nocapture`.
+//! several dt, with and without bond substeps. A measurement for issue 13, not a check:
+//! `cargo test --release -p biofilm-model --test dt_bonds -- --ignored --nocapture`
+//! (`DT_BONDS_SUBSTEPS_ONLY=1`: only the rows with substeps).
 //!
 //! Velocity Verlet samples a harmonic bond of angular frequency ω with a variance too large by
 //! 1/(1 − (ω dt/2)²) (its shadow Hamiltonian), and a K_CL = 300 crosslink between two beads
@@ -30,11 +31,12 @@ struct Row {
     n_pb: (f64, f64),
 }
 
-fn measure(integrator: Integrator, dt: f64, time: f64) -> Row {
+fn measure(integrator: Integrator, dt: f64, substeps: u32, time: f64) -> Row {
     let mut c = Config::default();
     c.crosslinks.k = 300.0;
     c.run.dt = dt;
     c.run.integrator = integrator;
+    c.run.bond_substeps = substeps;
     c.run.threads = 2;
     c.run.seed = 77;
     let mut bio = Biofilm::new(&c, builder::build(&c).unwrap()).unwrap();
@@ -96,14 +98,18 @@ fn measure(integrator: Integrator, dt: f64, time: f64) -> Row {
 fn bonds_against_dt() {
     let time: f64 = std::env::var("DT_BONDS_TIME").ok().and_then(|v| v.parse().ok()).unwrap_or(200.0);
     println!("K_CL = 300, default biofilm, {time} τ0 per point (last three quarters measured)");
-    println!("| integrator | dt | ⟨l⟩ p–p | rms(l − l0) p–p | rms(l − l0) backbone | N_pp | N_pb |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| integrator | dt | bond substeps | ⟨l⟩ p–p | rms(l − l0) p–p | rms(l − l0) backbone | N_pp | N_pb |");
+    println!("|---|---|---|---|---|---|---|---|");
+    let only_substeps = std::env::var("DT_BONDS_SUBSTEPS_ONLY").is_ok();
     for (integrator, name) in [(Integrator::VelocityVerlet, "velocity-verlet"), (Integrator::Shardlow, "shardlow")] {
-        for dt in [0.005, 0.01, 0.02] {
-            let r = measure(integrator, dt, time);
+        for (dt, substeps) in [(0.005, 1), (0.01, 1), (0.02, 1), (0.02, 4)] {
+            if only_substeps && substeps == 1 {
+                continue;
+            }
+            let r = measure(integrator, dt, substeps, time);
             let f = |(m, e): (f64, f64), p: usize| format!("{m:.p$} ± {e:.p$}");
             println!(
-                "| {name} | {dt} | {} | {} | {} | {} | {} |",
+                "| {name} | {dt} | {substeps} | {} | {} | {} | {} | {} |",
                 f(r.mean_pp, 4),
                 f(r.sd_pp, 4),
                 f(r.sd_backbone, 4),

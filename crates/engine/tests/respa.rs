@@ -1,0 +1,128 @@
+//! Bond substeps (r-RESPA, [`Settings::bond_substeps`]): the bonds integrated on a step dt/n
+//! inside the pair forces' step dt.
+//!
+//! - Stiff chains (K = 300, U = K (l − l0)², ω = 34.6/τ0): at dt = 0.02 plain velocity Verlet
+//!   widens the bond-length distribution (its variance by 1/(1 − (ω dt/2)²), +14 %); with four
+//!   substeps it is within errors of dt = 0.005.
+//! - With chains, rigid shells and a bond from a chain to a shell: momentum conserved to
+//!   round-off, the same trajectory on one and two threads, a checkpoint resumed bit for bit,
+//!   and a checkpoint refused under another substep count.
+
+mod common;
+
+use biofilm_engine::setup::FluidSpec;
+use biofilm_engine::thermo::total_momentum;
+use biofilm_engine::{EngineError, Settings, Simulation};
+
+/// The rms deviation of the backbone lengths from l0 = 0.7 in a solution of K = 300 chains at
+/// `dt` with `substeps`, over 60 τ0 after 10 τ0, with its error from 10 blocks.
+fn bond_spread(dt: f64, substeps: u32) -> (f64, f64) {
+    let spec = FluidSpec { bond_k: 300.0, polymer_fraction: 0.3, chain_length: 20, ..FluidSpec::polymer(8.0, 4) };
+    let (sys, dpd) = spec.build().unwrap();
+    let settings = Settings {
+        dt,
+        threads: 2,
+        seed: 4,
+        bond_substeps: substeps,
+        bonded_pairs_interact: false,
+        ..Settings::default()
+    };
+    let mut sim = Simulation::new(sys, dpd, settings).unwrap();
+    sim.run((10.0 / dt).round() as u64).unwrap();
+    let every = (0.2 / dt).round() as u64;
+    let mut samples = Vec::new();
+    for _ in 0..300 {
+        sim.run(every).unwrap();
+        let p = &sim.system.particles;
+        let bonds = sim.system.bonds.list();
+        let ms = bonds
+            .iter()
+            .map(|b| {
+                let (i, j) = (p.index_of(b.a), p.index_of(b.b));
+                let d = sim.system.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+                ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - 0.7).powi(2)
+            })
+            .sum::<f64>()
+            / bonds.len() as f64;
+        samples.push(ms);
+    }
+    let (m, e) = common::block_mean_err(&samples, 10);
+    (m.sqrt(), 0.5 * e / m.sqrt())
+}
+
+#[test]
+fn substeps_keep_stiff_bonds_at_their_small_step_width() {
+    let fine = bond_spread(0.005, 1);
+    let plain = bond_spread(0.02, 1);
+    let sub = bond_spread(0.02, 4);
+    eprintln!("rms(l − l0): dt 0.005 {fine:?}, dt 0.02 {plain:?}, dt 0.02 with 4 substeps {sub:?}");
+    let z = |a: (f64, f64), b: (f64, f64)| (a.0 - b.0) / (a.1 * a.1 + b.1 * b.1).sqrt();
+    assert!(z(sub, fine).abs() < 4.0, "4 substeps: {sub:?} against {fine:?} (z = {:.1})", z(sub, fine));
+    assert!(z(plain, fine) > 4.0, "plain velocity Verlet at dt = 0.02 was expected to widen: {plain:?}");
+}
+
+/// The mixed system of the Shardlow tests with a bond from the first chain's first bead to a
+/// shell bead, under bond substeps.
+fn linked(threads: usize, substeps: u32) -> Simulation {
+    let (mut sys, dpd) = common::mixed_system(8.0, 6);
+    let shell_bead = sys.bodies[0].members[0];
+    // Its nearest free bead, so that the bond starts near its rest length.
+    let p = &sys.particles;
+    let at = p.pos[p.index_of(shell_bead)];
+    let free = (0..p.len())
+        .filter(|&i| p.body[i] == biofilm_engine::NO_BODY)
+        .min_by(|&i, &j| {
+            let d = |k: usize| {
+                let d = sys.bx.minimum_image(std::array::from_fn(|c| p.pos[k][c] - at[c]));
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            };
+            d(i).total_cmp(&d(j))
+        })
+        .unwrap();
+    let tag = p.tag[free];
+    sys.bonds.add(tag, shell_bead, 0).unwrap();
+    sys.thermalize(1.0, 6);
+    let settings = Settings {
+        dt: 0.02,
+        threads,
+        seed: 6,
+        bond_substeps: substeps,
+        bonded_pairs_interact: false,
+        ..Settings::default()
+    };
+    Simulation::new(sys, dpd, settings).unwrap()
+}
+
+#[test]
+fn substeps_conserve_momentum_reproduce_and_resume_bit_for_bit() {
+    let mut a = linked(1, 4);
+    let p0 = total_momentum(&a.system);
+    let n = a.system.particles.len() as f64;
+    a.run(200).unwrap();
+    let p = total_momentum(&a.system);
+    for k in 0..3 {
+        let bound = 1e-16 * (n * 200.0 * 4.0).sqrt() * 100.0;
+        assert!((p[k] - p0[k]).abs() < bound, "momentum drifted from {p0:?} to {p:?} (bound {bound:e})");
+    }
+    let mut b = linked(2, 4);
+    b.run(200).unwrap();
+    assert_eq!(common::snapshot(&a), common::snapshot(&b), "trajectories differ between 1 and 2 threads");
+    // The substeps change the run.
+    let mut c = linked(2, 1);
+    c.run(200).unwrap();
+    assert_ne!(common::snapshot(&c), common::snapshot(&a));
+    // A checkpoint continues bit for bit, and only under the substeps it was written with.
+    let state = a.state();
+    let (dpd, settings) = (a.dpd().clone(), a.settings().clone());
+    let mut resumed = Simulation::from_state(state.clone(), dpd.clone(), settings.clone()).unwrap();
+    a.run(150).unwrap();
+    resumed.run(150).unwrap();
+    assert_eq!(common::snapshot(&a), common::snapshot(&resumed), "the resumed run differs");
+    match Simulation::from_state(state, dpd, Settings { bond_substeps: 1, ..settings }).err().expect("refused") {
+        EngineError::InvalidParameter { field, allowed, .. } => {
+            assert_eq!(field, "bond_substeps");
+            assert!(allowed.contains("checkpoint's 4"), "{allowed}");
+        }
+        e => panic!("unexpected error {e}"),
+    }
+}
