@@ -802,28 +802,51 @@ impl Simulation {
     }
 
     /// r-RESPA's inner loop ([`Settings::bond_substeps`] = n): n velocity-Verlet substeps of
-    /// dt/n under the bond forces alone, for the free particles and the bodies, with the box's
-    /// Lees–Edwards state set at each substep's time. Returns the first particle (by storage
-    /// index) found moving too far, or the two largest displacements since the last build at
-    /// the end of the step.
+    /// dt/n under the bond forces alone, with the box's Lees–Edwards state set at each
+    /// substep's time. Free particles without bonds feel no bond force, so they drift the whole
+    /// step in one pass; the bonded ones (few: chains and crosslinked beads) and the bodies take
+    /// the substeps. Returns the first particle (by storage index) found moving too far, or the
+    /// two largest displacements since the last build at the end of the step.
     fn bond_substeps(&mut self, inv_mass: &[f64], jump2: f64, dg: f64, half_lz: f64) -> (Option<usize>, Top2) {
         let n = self.settings.bond_substeps;
         let dt = self.settings.dt;
         let delta = dt / n as f64;
         let hd = 0.5 * delta;
+        let sys = &mut self.system;
+        let track = self.nl.positions_at_build().len() == sys.particles.len();
+        // The free particles with bonds, by storage index.
+        let p = &sys.particles;
+        let movers: Vec<usize> =
+            (0..p.len()).filter(|&i| p.body[i] == NO_BODY && sys.bonds.count_of(p.tag[i]) > 0).collect();
+        let mut moving = vec![false; p.len()];
+        for &i in &movers {
+            moving[i] = true;
+        }
+        // The others: one drift of dt.
+        let p = &mut sys.particles;
         let motion = Motion { inv_mass, dt, jump2, dg, half_lz };
+        let at_build = track.then(|| self.nl.positions_at_build());
+        let (bad, mut top) = motion.drift_unbonded(&mut p.pos, &p.vel, &p.body, &moving, dt, at_build);
+        if bad.is_some() {
+            return (bad, top);
+        }
         self.compute_bonds();
-        let mut top = Top2::default();
         for k in 0..n {
             let sys = &mut self.system;
-            let at_build = self.nl.positions_at_build();
             let p = &mut sys.particles;
-            let top_from = (k + 1 == n && at_build.len() == p.len()).then_some(at_build);
-            let (bad, t) = motion.kick_drift(&mut p.pos, &mut p.vel, &self.fast, &p.kind, &p.body, hd, delta, top_from);
-            if bad.is_some() {
-                return (bad, t);
+            for &i in &movers {
+                let im = inv_mass[p.kind[i] as usize];
+                let mut d2 = 0.0;
+                for c in 0..3 {
+                    p.vel[i][c] += hd * self.fast[i][c] * im;
+                    let d = dt * p.vel[i][c];
+                    p.pos[i][c] += delta * p.vel[i][c];
+                    d2 += d * d;
+                }
+                if d2.is_nan() || d2 >= jump2 {
+                    return (Some(i), top);
+                }
             }
-            top = t;
             for b in &mut sys.bodies {
                 let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
                 b.kick_with(hd, f, t);
@@ -841,11 +864,24 @@ impl Simulation {
             self.compute_bonds();
             let sys = &mut self.system;
             let p = &mut sys.particles;
-            motion.kick_drift(&mut p.pos, &mut p.vel, &self.fast, &p.kind, &p.body, hd, 0.0, None);
+            for &i in &movers {
+                let im = inv_mass[p.kind[i] as usize];
+                for c in 0..3 {
+                    p.vel[i][c] += hd * self.fast[i][c] * im;
+                }
+            }
             for b in &mut sys.bodies {
                 let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
                 b.kick_with(hd, f, t);
                 b.place_members(&sys.bx, &mut sys.particles);
+            }
+        }
+        if track {
+            let at = self.nl.positions_at_build();
+            let p = &self.system.particles;
+            for &i in &movers {
+                let (r, q) = (p.pos[i], at[i]);
+                top = top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]]);
             }
         }
         (None, top)
@@ -867,6 +903,58 @@ struct Motion<'a> {
 }
 
 impl Motion<'_> {
+    /// r += drift · v for every free particle not marked `skip`; the blow-up test and the
+    /// displacements as [`Self::kick_drift`].
+    fn drift_unbonded(
+        &self,
+        pos: &mut [[f64; 3]],
+        vel: &[[f64; 3]],
+        body: &[u32],
+        skip: &[bool],
+        drift: f64,
+        at_build: Option<&[[f64; 3]]>,
+    ) -> (Option<usize>, Top2) {
+        let (dt, jump2, dg, half_lz) = (self.dt, self.jump2, self.dg, self.half_lz);
+        pos.par_iter_mut()
+            .zip(vel.par_iter())
+            .zip(body.par_iter().zip(skip.par_iter()))
+            .enumerate()
+            .with_min_len(2048)
+            .fold(
+                || (None::<usize>, Top2::default()),
+                |(bad, top), (i, ((r, v), (&body, &skip)))| {
+                    if body != NO_BODY || skip {
+                        return (bad, top);
+                    }
+                    let mut d2 = 0.0;
+                    for k in 0..3 {
+                        let d = dt * v[k];
+                        r[k] += drift * v[k];
+                        d2 += d * d;
+                    }
+                    let bad = if d2 < jump2 { bad } else { bad.or(Some(i)) };
+                    let top = match at_build {
+                        Some(at) => {
+                            let q = at[i];
+                            top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
+                        }
+                        None => top,
+                    };
+                    (bad, top)
+                },
+            )
+            .reduce(
+                || (None, Top2::default()),
+                |a, b| {
+                    let bad = match (a.0, b.0) {
+                        (Some(x), Some(y)) => Some(x.min(y)),
+                        (x, y) => x.or(y),
+                    };
+                    (bad, a.1.merge(b.1))
+                },
+            )
+    }
+
     /// v += kick · f/m, then r += drift · v, for every free particle. Returns the first one
     /// (by storage index) whose velocity would carry it farther than √jump2 in a step dt, or
     /// that is not finite, and, given the positions at the last build, the two largest
