@@ -22,6 +22,7 @@ use crate::neighbour::NeighbourList;
 use crate::neighbour::Slab;
 use crate::noise::{LANES, pair_noise_lanes};
 use crate::pbc::PeriodicBox;
+use crate::shardlow::PairCache;
 use crate::tensor::Sym3;
 
 /// Pair coefficients for every pair of particle types.
@@ -114,6 +115,9 @@ pub struct PairInputs<'a> {
     pub seed: u64,
     /// Time step (scales the random force by 1/√dt).
     pub dt: f64,
+    /// Where to record the pairs within the cutoff for the thermostat sweep at the same
+    /// positions ([`crate::shardlow::PairCache`]), if anywhere.
+    pub record: Option<&'a PairCache>,
 }
 
 /// Raw force pointer shared by the slab tasks of one phase; see [`NeighbourList::phased`]
@@ -381,6 +385,10 @@ impl DpdForce {
             if m == 0 {
                 continue;
             }
+            if let Some(cache) = inp.record {
+                let ux = SHEAR.then(|| &sc.ux[..m]);
+                cache.record(nl, slab, &segments, &sc.j[..m], [&sc.dx[..m], &sc.dy[..m], &sc.dz[..m]], &sc.r2[..m], ux);
+            }
             let (js, dx, dy, dz) = (&sc.j[..m], &sc.dx[..m], &sc.dy[..m], &sc.dz[..m]);
             let (ev, aa, gg, ss) = (&mut sc.ev[..m], &mut sc.a[..m], &mut sc.g[..m], &mut sc.s[..m]);
             let (lo, hi) = (&mut sc.lo[..m], &mut sc.hi[..m]);
@@ -595,7 +603,17 @@ mod tests {
         dpd.set_pair(1, 1, 30.0, 6.0 * g).unwrap();
         let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
         nl.build(&bx, &pos, &[], |_, _| false);
-        let inp = PairInputs { bx: &bx, pos: &pos, vel: &vel, kind: &kind, tag: &tag, step: 12345, seed: 99, dt: 0.01 };
+        let inp = PairInputs {
+            bx: &bx,
+            pos: &pos,
+            vel: &vel,
+            kind: &kind,
+            tag: &tag,
+            step: 12345,
+            seed: 99,
+            dt: 0.01,
+            record: None,
+        };
         let mut force = vec![[0.0; 3]; n];
         let tally = dpd.compute_with(Simd::Portable, &nl, &inp, &mut force, true);
         // Every SIMD path this CPU has gives the portable kernel's numbers to the last bit.

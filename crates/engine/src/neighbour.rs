@@ -677,12 +677,18 @@ impl NeighbourList {
     /// particle: first all even slabs (in parallel), then all odd ones. Results come back in
     /// slab order, so reductions over them are deterministic.
     pub fn phased<R: Send>(&self, task: impl Fn(&Slab) -> R + Sync) -> Vec<R> {
+        self.phased_indexed(|_, slab| task(slab))
+    }
+
+    /// [`Self::phased`] with each slab's index.
+    pub fn phased_indexed<R: Send>(&self, task: impl Fn(usize, &Slab) -> R + Sync) -> Vec<R> {
         let n = self.slabs.len();
         if n == 1 {
-            return vec![task(&self.slabs[0])];
+            return vec![task(0, &self.slabs[0])];
         }
-        let even: Vec<R> = self.slabs.par_iter().step_by(2).map(&task).collect();
-        let odd: Vec<R> = self.slabs.par_iter().skip(1).step_by(2).map(&task).collect();
+        let run = |(k, slab): (usize, &Slab)| task(k, slab);
+        let even: Vec<R> = self.slabs.par_iter().enumerate().step_by(2).map(run).collect();
+        let odd: Vec<R> = self.slabs.par_iter().enumerate().skip(1).step_by(2).map(run).collect();
         let mut out = Vec::with_capacity(n);
         let (mut e, mut o) = (even.into_iter(), odd.into_iter());
         for s in 0..n {

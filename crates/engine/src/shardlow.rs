@@ -90,6 +90,9 @@ impl Sweep {
     }
 
     /// Updates `vel` pair by pair; returns the impulses' virial when `measure` (else zeros).
+    /// With `found`, the pairs within the cutoff that the pair kernel recorded at these
+    /// positions and this list ([`PairCache`]) are taken instead of searched for again; the
+    /// result is the same to the last bit.
     pub fn apply(
         &self,
         level: Simd,
@@ -97,22 +100,33 @@ impl Sweep {
         inp: &SweepInputs,
         vel: &mut [[f64; 3]],
         measure: bool,
+        found: Option<&PairCache>,
     ) -> SweepTally {
         let n = inp.pos.len();
         assert!(inp.kind.len() == n && inp.tag.len() == n && vel.len() == n);
         assert_eq!(nl.positions_at_build().len(), n, "the neighbour list is out of date");
         assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
+        if let Some(c) = found {
+            assert_eq!(c.slabs.len(), nl.slabs().len(), "the pair cache is of another list");
+            // The sweep trusts the recorded partners to lie in the slab or the next (the
+            // kernel found them in this list) and below N.
+            assert!(c.slabs.iter().all(|s| s.lock().expect("pair cache").j.iter().all(|&j| (j as usize) < n)));
+        }
         let shared = SharedVelocities(vel.as_mut_ptr());
         let avx2 = level >= Simd::Avx2 && crate::cpu::detected() >= Simd::Avx2;
-        let tallies = nl.phased(|slab| match (measure, avx2) {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: AVX2 was detected on this CPU.
-            (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared) },
-            (true, _) => self.slab::<true, false>(slab, nl, inp, &shared),
-            (false, _) => self.slab::<false, false>(slab, nl, inp, &shared),
+        let tallies = nl.phased_indexed(|k, slab| {
+            let cached = found.map(|c| c.slabs[k].lock().expect("pair cache"));
+            let cached = cached.as_deref();
+            match (measure, avx2) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: AVX2 was detected on this CPU.
+                (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared, cached) },
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as above.
+                (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared, cached) },
+                (true, _) => self.slab::<true, false>(slab, nl, inp, &shared, cached),
+                (false, _) => self.slab::<false, false>(slab, nl, inp, &shared, cached),
+            }
         });
         let mut total = SweepTally::default();
         for t in &tallies {
@@ -132,16 +146,18 @@ impl Sweep {
         nl: &NeighbourList,
         inp: &SweepInputs,
         shared: &SharedVelocities,
+        cached: Option<&SlabPairs>,
     ) -> SweepTally {
-        self.slab::<MEASURE, true>(slab, nl, inp, shared)
+        self.slab::<MEASURE, true>(slab, nl, inp, shared, cached)
     }
 
     /// One slab's pairs, particle by particle in cell order, each particle's pairs in list
-    /// order, in batches of consecutive particles holding at least [`BATCH`] pairs, in four
-    /// passes per batch: (1) keep each particle's partners within the cutoff (branch-free
-    /// compaction) and look up their coefficients, (2) each pair's decay c and noise amplitude, which depend on the geometry
-    /// only (vectorised), (3) the noise, [`LANES`] pairs at a time, (4) the velocity updates,
-    /// one pair after another. Batching changes no result: the updates run in the same order.
+    /// order: (1) its partners within the cutoff, recorded by the pair kernel (`cached`) or
+    /// found here (branch-free compaction, in batches of at least [`BATCH`] pairs), then per
+    /// batch (2) their coefficients by type and noise keys, (3) each pair's decay c and noise
+    /// amplitude, which depend on the geometry only (vectorised), (4) the noise, [`LANES`]
+    /// pairs at a time, (5) the velocity updates, one pair after another. Neither the batching
+    /// nor the source of the pairs changes a result: the updates run in the same order.
     #[inline(always)]
     fn slab<const MEASURE: bool, const AVX2: bool>(
         &self,
@@ -149,25 +165,38 @@ impl Sweep {
         nl: &NeighbourList,
         inp: &SweepInputs,
         shared: &SharedVelocities,
+        cached: Option<&SlabPairs>,
     ) -> SweepTally {
-        let rc = self.cutoff;
-        let rc2 = rc * rc;
-        let inv_rc = 1.0 / rc;
-        let u_shear = inp.bx.shear_velocity();
-        let nt = self.n_types;
-        let order = &nl.cell_order()[slab.members.clone()];
+        let mut tally = SweepTally::default();
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
         // A batch stops growing once it holds BATCH pairs; its last particle may add up to
-        // max_nbrs (all written, not all kept), and pass 3 reads LANES past the end.
-        let mut sc = Scratch::new(BATCH + max_nbrs + LANES);
-        // The batch's particles i with pairs, each with the end of its pairs in the scratch.
-        let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
-        let mut tally = SweepTally::default();
-        let v = shared.0;
+        // max_nbrs (all written, not all kept), and pass 4 reads LANES past the end.
+        let len = BATCH + max_nbrs + LANES;
+        let mut work = Work::new(len);
+        if let Some(c) = cached {
+            // The record in batches of whole particles holding at least BATCH pairs.
+            let (mut s0, mut from) = (0, 0);
+            while s0 < c.segments.len() {
+                let mut s1 = s0;
+                while s1 < c.segments.len() && c.segments[s1].1 - from < BATCH {
+                    s1 += 1;
+                }
+                let s1 = (s1 + 1).min(c.segments.len());
+                let to = c.segments[s1 - 1].1;
+                self.batch::<MEASURE, AVX2>(c, &c.segments[s0..s1], from, to, inp, shared, &mut work, &mut tally);
+                (s0, from) = (s1, to);
+            }
+            return tally;
+        }
+        let rc = self.cutoff;
+        let rc2 = rc * rc;
+        let u_shear = inp.bx.shear_velocity();
+        let order = &nl.cell_order()[slab.members.clone()];
+        let mut found = SlabPairs::with_len(len);
         let mut next = 0;
         while next < order.len() {
             // Pass 1.
-            segments.clear();
+            found.segments.clear();
             let mut m = 0;
             while next < order.len() && m < BATCH {
                 let k = next;
@@ -189,12 +218,12 @@ impl Sweep {
                                 let (d, nz): ([f64; 3], f64) =
                                     $separation([pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]]);
                                 let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                *sc.j.get_unchecked_mut(m) = j;
-                                *sc.d[0].get_unchecked_mut(m) = d[0];
-                                *sc.d[1].get_unchecked_mut(m) = d[1];
-                                *sc.d[2].get_unchecked_mut(m) = d[2];
-                                *sc.r2.get_unchecked_mut(m) = r2;
-                                *sc.nz.get_unchecked_mut(m) = nz;
+                                *found.j.get_unchecked_mut(m) = j;
+                                *found.d[0].get_unchecked_mut(m) = d[0];
+                                *found.d[1].get_unchecked_mut(m) = d[1];
+                                *found.d[2].get_unchecked_mut(m) = d[2];
+                                *found.r2.get_unchecked_mut(m) = r2;
+                                *found.ux.get_unchecked_mut(m) = nz * u_shear;
                                 m += (r2 < rc2 && r2 > 0.0) as usize;
                             }
                         }
@@ -206,92 +235,214 @@ impl Sweep {
                     compact!(|d| inp.bx.minimum_image_with_count(d));
                 }
                 if m > start {
-                    segments.push((i, m));
+                    found.segments.push((i, m));
                 }
             }
-            // The kept pairs' coefficients by type, and their noise keys. A pair the sweep
-            // leaves to the pair force has γ = 0, hence c = 1 and no impulse.
-            let mut first = 0;
-            for &(i, end) in &segments {
-                let ti = inp.kind[i] as usize * nt;
-                let im_i = self.inv_mass[inp.kind[i] as usize];
-                let tag_i = inp.tag[i];
-                for n in first..end {
-                    let j = sc.j[n] as usize;
-                    let kind_j = inp.kind[j] as usize;
-                    sc.g[n] = self.gamma[ti + kind_j];
-                    sc.im_i[n] = im_i;
-                    sc.im_j[n] = self.inv_mass[kind_j];
-                    let tag_j = inp.tag[j];
-                    sc.lo[n] = tag_i.min(tag_j);
-                    sc.hi[n] = tag_i.max(tag_j);
-                }
-                first = end;
-            }
-            if m == 0 {
-                continue;
-            }
-            // Pass 2.
-            sc.coefficients(m, inv_rc, inp.dt, self.kt);
-            // Pass 3.
-            for c in (0..m).step_by(LANES) {
-                let l: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
-                let h: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
-                let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
-                #[cfg(target_arch = "x86_64")]
-                if AVX2 {
-                    // SAFETY: AVX2 is only requested by the AVX2 entry point, called after
-                    // detecting the feature.
-                    unsafe { crate::noise::pair_noise_lanes_avx2(inp.seed, inp.step, l, h, out) };
-                    continue;
-                }
-                pair_noise_lanes(inp.seed, inp.step, l, h, out);
-            }
-            // Pass 4.
-            let mut first = 0;
-            for &(i, end) in &segments {
-                // SAFETY: i and its partners are below the particle count (checked in `apply`)
-                // and belong to this slab or the next, which no task running at the same time
-                // touches; no partner is i itself.
-                let mut vi = unsafe { *v.add(i) };
-                for n in first..end {
-                    let e = [sc.e[0][n], sc.e[1][n], sc.e[2][n]];
-                    let (im_i, im_j) = (sc.im_i[n], sc.im_j[n]);
-                    let vj = unsafe { &mut *v.add(sc.j[n] as usize) };
-                    let u =
-                        e[0] * (vi[0] - vj[0] - sc.nz[n] * u_shear) + e[1] * (vi[1] - vj[1]) + e[2] * (vi[2] - vj[2]);
-                    let (dp_d, dp_r) = (sc.kd[n] * u, sc.kr[n] * sc.theta[n]);
-                    let dp = dp_d + dp_r;
-                    for q in 0..3 {
-                        vi[q] += dp * im_i * e[q];
-                        vj[q] -= dp * im_j * e[q];
-                    }
-                    if MEASURE {
-                        // r_ij ⊗ Δp r̂ / dt = (Δp / (r dt)) r_ij ⊗ r_ij.
-                        let d = [sc.d[0][n], sc.d[1][n], sc.d[2][n]];
-                        tally.dissipative.add_outer(d, dp_d * sc.per[n]);
-                        tally.random.add_outer(d, dp_r * sc.per[n]);
-                    }
-                }
-                // SAFETY: as above.
-                unsafe { *v.add(i) = vi };
-                first = end;
+            if m > 0 {
+                self.batch::<MEASURE, AVX2>(&found, &found.segments, 0, m, inp, shared, &mut work, &mut tally);
             }
         }
         tally
+    }
+
+    /// Passes 2–5 of [`Self::slab`] over the pairs `from..to` of `pairs`, those of the
+    /// particles `segments` (with the ends of their pairs in `pairs`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn batch<const MEASURE: bool, const AVX2: bool>(
+        &self,
+        pairs: &SlabPairs,
+        segments: &[(usize, usize)],
+        from: usize,
+        to: usize,
+        inp: &SweepInputs,
+        shared: &SharedVelocities,
+        w: &mut Work,
+        tally: &mut SweepTally,
+    ) {
+        let nt = self.n_types;
+        let m = to - from;
+        let inv_rc = 1.0 / self.cutoff;
+        let v = shared.0;
+        // Pass 2. A pair the sweep leaves to the pair force has γ = 0, hence c = 1 and no
+        // impulse.
+        let mut first = from;
+        for &(i, end) in segments {
+            let ti = inp.kind[i] as usize * nt;
+            let im_i = self.inv_mass[inp.kind[i] as usize];
+            let tag_i = inp.tag[i];
+            for n in first..end {
+                let j = pairs.j[n] as usize;
+                let kind_j = inp.kind[j] as usize;
+                let q = n - from;
+                w.g[q] = self.gamma[ti + kind_j];
+                w.im_i[q] = im_i;
+                w.im_j[q] = self.inv_mass[kind_j];
+                let tag_j = inp.tag[j];
+                w.lo[q] = tag_i.min(tag_j);
+                w.hi[q] = tag_i.max(tag_j);
+            }
+            first = end;
+        }
+        // Pass 3.
+        w.coefficients(
+            m,
+            [&pairs.d[0][from..to], &pairs.d[1][from..to], &pairs.d[2][from..to]],
+            &pairs.r2[from..to],
+            inv_rc,
+            inp.dt,
+            self.kt,
+        );
+        // Pass 4.
+        for c in (0..m).step_by(LANES) {
+            let l: &[u32; LANES] = w.lo[c..c + LANES].try_into().expect("lane chunk");
+            let h: &[u32; LANES] = w.hi[c..c + LANES].try_into().expect("lane chunk");
+            let out: &mut [f64; LANES] = (&mut w.theta[c..c + LANES]).try_into().expect("lane chunk");
+            #[cfg(target_arch = "x86_64")]
+            if AVX2 {
+                // SAFETY: AVX2 is only requested by the AVX2 entry point, called after
+                // detecting the feature.
+                unsafe { crate::noise::pair_noise_lanes_avx2(inp.seed, inp.step, l, h, out) };
+                continue;
+            }
+            pair_noise_lanes(inp.seed, inp.step, l, h, out);
+        }
+        // Pass 5.
+        let mut first = from;
+        for &(i, end) in segments {
+            // SAFETY: i and its partners are below the particle count (checked in `apply`)
+            // and belong to this slab or the next, which no task running at the same time
+            // touches; no partner is i itself.
+            let mut vi = unsafe { *v.add(i) };
+            for n in first..end {
+                let q = n - from;
+                let e = [w.e[0][q], w.e[1][q], w.e[2][q]];
+                let (im_i, im_j) = (w.im_i[q], w.im_j[q]);
+                let vj = unsafe { &mut *v.add(pairs.j[n] as usize) };
+                let u = e[0] * (vi[0] - vj[0] - pairs.ux[n]) + e[1] * (vi[1] - vj[1]) + e[2] * (vi[2] - vj[2]);
+                let (dp_d, dp_r) = (w.kd[q] * u, w.kr[q] * w.theta[q]);
+                let dp = dp_d + dp_r;
+                for c in 0..3 {
+                    vi[c] += dp * im_i * e[c];
+                    vj[c] -= dp * im_j * e[c];
+                }
+                if MEASURE {
+                    // r_ij ⊗ Δp r̂ / dt = (Δp / (r dt)) r_ij ⊗ r_ij.
+                    let d = [pairs.d[0][n], pairs.d[1][n], pairs.d[2][n]];
+                    tally.dissipative.add_outer(d, dp_d * w.per[q]);
+                    tally.random.add_outer(d, dp_r * w.per[q]);
+                }
+            }
+            // SAFETY: as above.
+            unsafe { *v.add(i) = vi };
+            first = end;
+        }
     }
 }
 
 /// Pairs within the cutoff that a batch collects before its vectorised passes.
 const BATCH: usize = 64;
 
+/// The pairs within the cutoff of one slab, particle by particle in cell order, each
+/// particle's in list order: what the sweep needs of the geometry.
+#[derive(Clone, Debug, Default)]
+pub struct SlabPairs {
+    /// Each particle with pairs (storage index) and the end of its pairs.
+    pub segments: Vec<(usize, usize)>,
+    /// Partners (storage indices).
+    pub j: Vec<u32>,
+    /// r_i − r_j, minimum image.
+    pub d: [Vec<f64>; 3],
+    /// |r_i − r_j|².
+    pub r2: Vec<f64>,
+    /// The x velocity of j's image across the sheared boundary, n_z u.
+    pub ux: Vec<f64>,
+}
+
+impl SlabPairs {
+    fn with_len(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self { segments: Vec::new(), j: vec![0; n], d: [z(), z(), z()], r2: z(), ux: z() }
+    }
+
+    fn clear(&mut self) {
+        self.segments.clear();
+        self.j.clear();
+        for d in &mut self.d {
+            d.clear();
+        }
+        self.r2.clear();
+        self.ux.clear();
+    }
+}
+
+/// The pairs within the cutoff that the pair kernel found at the current positions, slab by
+/// slab in its order, so that the sweep at the same positions and list (the next step's first
+/// stage) need not search for them again. Filled by the kernel through
+/// [`crate::dpd::PairInputs::record`], sealed with the step and list build it holds for.
+#[derive(Debug, Default)]
+pub struct PairCache {
+    slabs: Vec<std::sync::Mutex<SlabPairs>>,
+    key: Option<(u64, u64)>,
+}
+
+impl PairCache {
+    /// Empties the cache for a list of `n_slabs` slabs, before the kernel fills it.
+    pub fn prepare(&mut self, n_slabs: usize) {
+        self.slabs.resize_with(n_slabs, Default::default);
+        for s in &mut self.slabs {
+            s.get_mut().expect("pair cache").clear();
+        }
+        self.key = None;
+    }
+
+    /// Marks the cache as holding the pairs of step `step` at list build `build`.
+    pub fn seal(&mut self, step: u64, build: u64) {
+        self.key = Some((step, build));
+    }
+
+    /// Whether the cache holds the pairs of step `step` at list build `build`.
+    pub fn holds(&self, step: u64, build: u64) -> bool {
+        self.key == Some((step, build))
+    }
+
+    /// Appends one kernel batch of slab `slab`: its particles with their pair ends (in the
+    /// batch) and the pairs' partners, separations, squared distances and image velocities
+    /// (`ux`, or zeros without shear).
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
+        &self,
+        nl: &NeighbourList,
+        slab: &Slab,
+        segments: &[(usize, usize)],
+        j: &[u32],
+        d: [&[f64]; 3],
+        r2: &[f64],
+        ux: Option<&[f64]>,
+    ) {
+        let k = (slab as *const Slab as usize - nl.slabs().as_ptr() as usize) / std::mem::size_of::<Slab>();
+        assert!(std::ptr::eq(&nl.slabs()[k], slab), "a slab of another list");
+        let mut s = self.slabs[k].lock().expect("pair cache");
+        let base = s.j.len();
+        s.segments.extend(segments.iter().map(|&(i, end)| (i, base + end)));
+        s.j.extend_from_slice(j);
+        for (to, from) in s.d.iter_mut().zip(d) {
+            to.extend_from_slice(from);
+        }
+        s.r2.extend_from_slice(r2);
+        match ux {
+            Some(ux) => s.ux.extend_from_slice(ux),
+            None => {
+                let n = s.j.len();
+                s.ux.resize(n, 0.0);
+            }
+        }
+    }
+}
+
 /// Per-batch work arrays of the sweep, one entry per pair (and [`LANES`] spare).
-struct Scratch {
-    j: Vec<u32>,
-    d: [Vec<f64>; 3],
+struct Work {
     e: [Vec<f64>; 3],
-    r2: Vec<f64>,
-    nz: Vec<f64>,
     g: Vec<f64>,
     im_i: Vec<f64>,
     im_j: Vec<f64>,
@@ -303,16 +454,15 @@ struct Scratch {
     theta: Vec<f64>,
 }
 
-impl Scratch {
-    /// Pass 2 of the sweep over the first `m` pairs: unit vectors, the dissipative factor
-    /// μ (c − 1) and the noise amplitude μ √((1 − c²) kBT/μ), and 1/(r dt) for the virial.
-    /// Every slice is cut to `m` first, so that the loop runs without bounds checks and
-    /// vectorises.
+impl Work {
+    /// Pass 3 of the sweep over the first `m` pairs (separations `d`, squared distances `r2`):
+    /// unit vectors, the dissipative factor μ (c − 1) and the noise amplitude
+    /// μ √((1 − c²) kBT/μ), and 1/(r dt) for the virial. Every slice is cut to `m` first, so
+    /// that the loop runs without bounds checks and vectorises.
     #[inline(always)]
-    fn coefficients(&mut self, m: usize, inv_rc: f64, dt: f64, kt: f64) {
-        let (r2, im_i, im_j, g) = (&self.r2[..m], &self.im_i[..m], &self.im_j[..m], &self.g[..m]);
-        let [d0, d1, d2] = &self.d;
-        let (d0, d1, d2) = (&d0[..m], &d1[..m], &d2[..m]);
+    fn coefficients(&mut self, m: usize, d: [&[f64]; 3], r2: &[f64], inv_rc: f64, dt: f64, kt: f64) {
+        let (r2, im_i, im_j, g) = (&r2[..m], &self.im_i[..m], &self.im_j[..m], &self.g[..m]);
+        let (d0, d1, d2) = (&d[0][..m], &d[1][..m], &d[2][..m]);
         let [e0, e1, e2] = &mut self.e;
         let (e0, e1, e2) = (&mut e0[..m], &mut e1[..m], &mut e2[..m]);
         let (kd, kr, per) = (&mut self.kd[..m], &mut self.kr[..m], &mut self.per[..m]);
@@ -335,11 +485,7 @@ impl Scratch {
     fn new(n: usize) -> Self {
         let z = || vec![0.0; n];
         Self {
-            j: vec![0; n],
-            d: [z(), z(), z()],
             e: [z(), z(), z()],
-            r2: z(),
-            nz: z(),
             g: z(),
             im_i: z(),
             im_j: z(),

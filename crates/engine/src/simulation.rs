@@ -29,7 +29,7 @@ use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{MAX_CELLS, NeighbourList, Top2};
 use crate::particles::NO_BODY;
-use crate::shardlow::{Sweep, SweepInputs};
+use crate::shardlow::{PairCache, Sweep, SweepInputs};
 use crate::snapshot::SimulationState;
 use crate::system::System;
 use crate::tensor::Sym3;
@@ -188,13 +188,18 @@ impl Settings {
 
 /// A system together with its forces, neighbour list and integrator state.
 pub struct Simulation {
-    /// The simulated system.
+    /// The simulated system. Between steps its velocities, bonds and bodies' momenta may be
+    /// changed freely; positions changed by hand need [`Self::resort_now`] afterwards, since the
+    /// neighbour list (and the pairs the thermostat sweep reuses) hold for the positions the
+    /// step left.
     pub system: System,
     dpd: DpdForce,
     /// The pair force the kernel evaluates: `dpd`, less the thermostat of the swept pairs.
     kernel_dpd: DpdForce,
     /// With [`Integrator::Shardlow`], the thermostat sweep of the free particles' pairs.
     sweep: Option<Sweep>,
+    /// The pairs the kernel found at the last force evaluation, for the sweep that follows.
+    found: PairCache,
     settings: Settings,
     nl: NeighbourList,
     step: u64,
@@ -214,7 +219,13 @@ pub struct Simulation {
 
 /// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
 /// velocities when λ ≠ ½ (Groot–Warren), else the current ones.
-fn pair_inputs<'a>(sys: &'a System, settings: &Settings, predicted: &'a [[f64; 3]], step: u64) -> PairInputs<'a> {
+fn pair_inputs<'a>(
+    sys: &'a System,
+    settings: &Settings,
+    predicted: &'a [[f64; 3]],
+    step: u64,
+    record: Option<&'a PairCache>,
+) -> PairInputs<'a> {
     PairInputs {
         bx: &sys.bx,
         pos: &sys.particles.pos,
@@ -224,6 +235,7 @@ fn pair_inputs<'a>(sys: &'a System, settings: &Settings, predicted: &'a [[f64; 3
         step,
         seed: settings.seed,
         dt: settings.dt,
+        record,
     }
 }
 
@@ -351,6 +363,7 @@ impl Simulation {
             dpd,
             kernel_dpd,
             sweep,
+            found: PairCache::default(),
             settings,
             nl,
             step,
@@ -400,7 +413,7 @@ impl Simulation {
         }
         self.nl.set_rebuilds(rebuilds);
         let mut scratch = vec![[0.0; 3]; self.system.particles.len()];
-        let inputs = pair_inputs(&self.system, &self.settings, &self.predicted, self.step);
+        let inputs = pair_inputs(&self.system, &self.settings, &self.predicted, self.step, None);
         let pair_s: Vec<(Simd, f64)> = cpu::available()
             .into_iter()
             .map(|level| {
@@ -583,7 +596,8 @@ impl Simulation {
                 seed: self.settings.seed,
                 dt,
             };
-            sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure)
+            let found = self.found.holds(self.step, self.nl.rebuilds()).then_some(&self.found);
+            sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure, found)
         });
         let inv_mass: Vec<f64> = sys.types.iter().map(|t| 1.0 / t.mass).collect();
         // 1. Half kick and drift of free particles (with bond substeps, the half kick by the
@@ -762,11 +776,20 @@ impl Simulation {
     /// evaluated for the virial and energies only, when `measure`).
     fn compute_forces(&mut self, measure: bool) {
         let substeps = self.settings.bond_substeps > 1;
+        // The sweep that opens the next step runs at these positions on this list: the kernel
+        // records the pairs it finds for it.
+        let record = self.sweep.is_some();
+        if record {
+            self.found.prepare(self.nl.slabs().len());
+        }
         let sys = &mut self.system;
         let mut force = std::mem::take(&mut sys.particles.force);
         force.par_iter_mut().with_min_len(4096).for_each(|f| *f = [0.0; 3]);
-        let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step);
+        let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step, record.then_some(&self.found));
         let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
+        if record {
+            self.found.seal(self.step, self.nl.rebuilds());
+        }
         let mut bonds =
             if substeps { BondTally::default() } else { sys.bonds.compute(&sys.bx, &sys.particles, &mut force) };
         sys.particles.force = force;
@@ -1013,5 +1036,49 @@ impl Motion<'_> {
                     (bad, a.1.merge(b.1))
                 },
             )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::FluidSpec;
+
+    /// The sweep on the pairs the kernel recorded gives the run it gives on pairs it searches
+    /// for itself, bit for bit, sheared or not (the image velocity across the boundary comes
+    /// from the record then).
+    #[test]
+    fn the_sweep_on_recorded_pairs_is_the_sweep_on_searched_pairs() {
+        for shear in [Shear::None, Shear::Steady { rate: 0.3, start: 0.0 }] {
+            let run = |reuse: bool| {
+                let (sys, dpd) = FluidSpec::polymer(8.0, 12).build().unwrap();
+                let settings = Settings {
+                    dt: 0.02,
+                    threads: 2,
+                    seed: 12,
+                    integrator: Integrator::Shardlow,
+                    bonded_pairs_interact: false,
+                    shear,
+                    ..Settings::default()
+                };
+                let mut sim = Simulation::new(sys, dpd, settings).unwrap();
+                let mut used = 0;
+                for _ in 0..100 {
+                    used += sim.found.holds(sim.step, sim.nl.rebuilds()) as usize;
+                    if !reuse {
+                        sim.found = PairCache::default();
+                    }
+                    sim.advance(false).unwrap();
+                }
+                let p = &sim.system.particles;
+                let bits: Vec<u64> =
+                    (0..p.len()).flat_map(|i| p.pos[i].into_iter().chain(p.vel[i])).map(f64::to_bits).collect();
+                (bits, used)
+            };
+            let (with, used) = run(true);
+            let (without, _) = run(false);
+            assert_eq!(used, 100, "every step's sweep should find the kernel's record");
+            assert!(with == without, "the recorded pairs changed the run under {shear:?}");
+        }
     }
 }

@@ -150,6 +150,10 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
         if m == 0 {
             continue;
         }
+        if let Some(cache) = inp.record {
+            let d = [&sc.d[0][..m], &sc.d[1][..m], &sc.d[2][..m]];
+            cache.record(nl, slab, &segments, &sc.j[..m], d, &sc.r2[..m], SHEAR.then(|| &sc.ux[..m]));
+        }
         // Pass 2: relative velocities, coefficients, noise and force vectors, W pairs at a time.
         for n in (0..m).step_by(W) {
             let rest = m - n;
