@@ -44,7 +44,7 @@ struct Outcome {
     table: Vec<(Channel, usize, f64, f64, f64)>,
 }
 
-fn config(bond: CrosslinkBond) -> Config {
+fn config(bond: CrosslinkBond, dt: f64, bond_substeps: u32) -> Config {
     let mut c = Config::default();
     c.bx.length = 6.0;
     c.bacteria.count = 1;
@@ -62,10 +62,8 @@ fn config(bond: CrosslinkBond) -> Config {
     x.scheme = Scheme::Ssa;
     x.attempt_frequency = 5.0;
     x.tau_g = 0.02;
-    // At dt = 0.01 the bonded fraction of these soft crosslinks comes out 2–3 % below the
-    // Boltzmann value at l = 0.5–0.8 (z down to −6), at 0.005 and 0.0025 within errors: a
-    // time-step error of the dynamics, not of the kinetics, which this test is about.
-    c.run.dt = 0.005;
+    c.run.dt = dt;
+    c.run.bond_substeps = bond_substeps;
     x.bond = bond;
     c.run.threads = 2;
     c.run.seed = 7;
@@ -73,8 +71,8 @@ fn config(bond: CrosslinkBond) -> Config {
     c
 }
 
-fn measure(bond: CrosslinkBond, windows: usize) -> Outcome {
-    let c = config(bond);
+fn measure(bond: CrosslinkBond, dt: f64, bond_substeps: u32, windows: usize) -> Outcome {
+    let c = config(bond, dt, bond_substeps);
     let mut bio = Biofilm::new(&c, build(&c).unwrap()).unwrap();
     let steps = (c.crosslinks.tau_g / c.run.dt).round() as u64;
     let r_max = c.crosslinks.r_max;
@@ -161,19 +159,33 @@ fn chi2_limit(dof: usize) -> f64 {
     k * t * t * (b - 1.0) / (b - 3.0)
 }
 
+fn assert_balanced(name: &str, o: &Outcome) {
+    show(name, o);
+    assert_eq!(o.forced, 0, "{name}: a confined crosslink passed R_max");
+    assert!(o.dof >= 10, "{name}: too few bins were sampled: {}", o.dof);
+    let limit = chi2_limit(o.dof);
+    assert!(o.chi2 < limit, "{name}: χ² = {:.1} over {} bins, above the 0.1 % limit {limit:.1}", o.chi2, o.dof);
+}
+
+/// At dt = 0.005. (At dt = 0.01 in one step the bonded fraction at l = 0.5–0.8 comes out 2–3 %
+/// below Boltzmann, z down to −6.6, χ² = 118 over 11 bins: the wall, 640 kBT/rc², is
+/// integrated too coarsely. That is a time-step error of the bond dynamics, not of the
+/// kinetics; the next test removes it with bond substeps.)
 #[test]
 fn a_confined_crosslink_keeps_detailed_balance_under_the_dynamics() {
-    let o = measure(CrosslinkBond::Confined, WINDOWS);
-    show("confined", &o);
-    assert_eq!(o.forced, 0, "a confined crosslink passed R_max");
-    assert!(o.dof >= 10, "too few bins were sampled: {}", o.dof);
-    let limit = chi2_limit(o.dof);
-    assert!(o.chi2 < limit, "χ² = {:.1} over {} bins, above the 0.1 % limit {limit:.1}", o.chi2, o.dof);
+    assert_balanced("confined, dt 0.005", &measure(CrosslinkBond::Confined, 0.005, 1, WINDOWS));
+}
+
+/// At dt = 0.01 with the bonds on four substeps (r-RESPA) the balance holds again (measured:
+/// χ² = 20.2 over 11 bins).
+#[test]
+fn bond_substeps_keep_detailed_balance_at_dt_0_01() {
+    assert_balanced("confined, dt 0.01, 4 bond substeps", &measure(CrosslinkBond::Confined, 0.01, 4, WINDOWS));
 }
 
 #[test]
 fn the_papers_forced_breaks_leave_detailed_balance() {
-    let o = measure(CrosslinkBond::Harmonic, WINDOWS);
+    let o = measure(CrosslinkBond::Harmonic, 0.005, 1, WINDOWS);
     show("harmonic", &o);
     assert!(o.forced > 0, "no forced breaks: the control does not test what it should");
     let limit = chi2_limit(o.dof);
