@@ -614,7 +614,8 @@ impl Simulation {
         let motion = Motion { inv_mass: &inv_mass, dt, jump2, dg, half_lz };
         let drift = if substeps == 1 { dt } else { 0.0 };
         let top_from = (same_count && substeps == 1).then_some(at_build);
-        let (bad, top) = motion.kick_drift(&mut p.pos, &mut p.vel, &p.force, &p.kind, &p.body, h, drift, top_from);
+        let (bad, top) =
+            motion.kick_drift(&mut p.pos, &mut p.vel, &p.kind, &p.body, Some((&p.force, h)), drift, None, top_from);
         if let Some(i) = bad {
             return Err(self.blow_up(i));
         }
@@ -849,7 +850,8 @@ impl Simulation {
         let p = &mut sys.particles;
         let motion = Motion { inv_mass, dt, jump2, dg, half_lz };
         let at_build = track.then(|| self.nl.positions_at_build());
-        let (bad, mut top) = motion.drift_unbonded(&mut p.pos, &p.vel, &p.body, &moving, dt, at_build);
+        let (bad, mut top) =
+            motion.kick_drift(&mut p.pos, &mut p.vel, &p.kind, &p.body, None, dt, Some(&moving), at_build);
         if bad.is_some() {
             return (bad, top);
         }
@@ -926,91 +928,41 @@ struct Motion<'a> {
 }
 
 impl Motion<'_> {
-    /// r += drift · v for every free particle not marked `skip`; the blow-up test and the
-    /// displacements as [`Self::kick_drift`].
-    fn drift_unbonded(
-        &self,
-        pos: &mut [[f64; 3]],
-        vel: &[[f64; 3]],
-        body: &[u32],
-        skip: &[bool],
-        drift: f64,
-        at_build: Option<&[[f64; 3]]>,
-    ) -> (Option<usize>, Top2) {
-        let (dt, jump2, dg, half_lz) = (self.dt, self.jump2, self.dg, self.half_lz);
-        pos.par_iter_mut()
-            .zip(vel.par_iter())
-            .zip(body.par_iter().zip(skip.par_iter()))
-            .enumerate()
-            .with_min_len(2048)
-            .fold(
-                || (None::<usize>, Top2::default()),
-                |(bad, top), (i, ((r, v), (&body, &skip)))| {
-                    if body != NO_BODY || skip {
-                        return (bad, top);
-                    }
-                    let mut d2 = 0.0;
-                    for k in 0..3 {
-                        let d = dt * v[k];
-                        r[k] += drift * v[k];
-                        d2 += d * d;
-                    }
-                    let bad = if d2 < jump2 { bad } else { bad.or(Some(i)) };
-                    let top = match at_build {
-                        Some(at) => {
-                            let q = at[i];
-                            top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
-                        }
-                        None => top,
-                    };
-                    (bad, top)
-                },
-            )
-            .reduce(
-                || (None, Top2::default()),
-                |a, b| {
-                    let bad = match (a.0, b.0) {
-                        (Some(x), Some(y)) => Some(x.min(y)),
-                        (x, y) => x.or(y),
-                    };
-                    (bad, a.1.merge(b.1))
-                },
-            )
-    }
-
-    /// v += kick · f/m, then r += drift · v, for every free particle. Returns the first one
-    /// (by storage index) whose velocity would carry it farther than √jump2 in a step dt, or
-    /// that is not finite, and, given the positions at the last build, the two largest
-    /// displacements since then relative to the affine flow of strain `dg`.
+    /// v += h · f/m with `kick` = (f, h), then r += drift · v, for every free particle not
+    /// marked in `skip`. Returns the first one (by storage index) whose velocity would carry it
+    /// farther than √jump2 in a step dt, or that is not finite, and, given the positions at the
+    /// last build, the two largest displacements since then relative to the affine flow of
+    /// strain `dg`.
     #[allow(clippy::too_many_arguments)]
     fn kick_drift(
         &self,
         pos: &mut [[f64; 3]],
         vel: &mut [[f64; 3]],
-        force: &[[f64; 3]],
         kind: &[u16],
         body: &[u32],
-        kick: f64,
+        kick: Option<(&[[f64; 3]], f64)>,
         drift: f64,
+        skip: Option<&[bool]>,
         at_build: Option<&[[f64; 3]]>,
     ) -> (Option<usize>, Top2) {
         let (dt, jump2, dg, half_lz) = (self.dt, self.jump2, self.dg, self.half_lz);
         pos.par_iter_mut()
             .zip(vel.par_iter_mut())
-            .zip(force.par_iter())
             .zip(kind.par_iter().zip(body.par_iter()))
             .enumerate()
             .with_min_len(2048)
             .fold(
                 || (None::<usize>, Top2::default()),
-                |(bad, top), (i, (((r, v), f), (&kind, &body)))| {
-                    if body != NO_BODY {
+                |(bad, top), (i, ((r, v), (&kind, &body)))| {
+                    if body != NO_BODY || skip.is_some_and(|s| s[i]) {
                         return (bad, top);
                     }
                     let im = self.inv_mass[kind as usize];
                     let mut d2 = 0.0;
                     for k in 0..3 {
-                        v[k] += kick * f[k] * im;
+                        if let Some((f, h)) = kick {
+                            v[k] += h * f[i][k] * im;
+                        }
                         let d = dt * v[k];
                         r[k] += drift * v[k];
                         d2 += d * d;
