@@ -251,3 +251,34 @@ fn dt_scan() {
         }
     }
 }
+
+/// η = ⟨σ_xz⟩/γ̇ of the reference fluid under steady Lees–Edwards shear (box 8, γ̇ = 1) over
+/// 100 τ0 after 3 τ0, sampled every 0.1 τ0, error from 10 blocks.
+fn steady_viscosity(integrator: Integrator, dt: f64, seed: u64) -> (f64, f64) {
+    let rate = 1.0;
+    let (mut sys, dpd) = FluidSpec::solvent(8.0, seed).build().unwrap();
+    common::start_on_profile(&mut sys, rate);
+    let shear = biofilm_engine::simulation::Shear::Steady { rate, start: 0.0 };
+    let settings = Settings { dt, threads: 2, seed, shear, integrator, ..Settings::default() };
+    let mut sim = Simulation::new(sys, dpd, settings).unwrap();
+    sim.run((3.0 / dt).round() as u64).unwrap();
+    let every = (0.1 / dt).round() as u64;
+    let mut s = Vec::new();
+    for _ in 0..1000 {
+        sim.run(every).unwrap();
+        s.push(-sim.thermo().pressure_tensor().0[4] / rate);
+    }
+    common::block_mean_err(&s, 10)
+}
+
+/// The sweep's impulses carry the thermostat's stress: the shear viscosity from the stress
+/// tensor at dt = 0.02 agrees with velocity Verlet's at dt = 0.005 within 4σ. (Without the
+X
+#[test]
+fn the_sweeps_stress_gives_the_viscosity() {
+    let reference = steady_viscosity(Integrator::VelocityVerlet, 0.005, 41);
+    let swept = steady_viscosity(Integrator::Shardlow, 0.02, 42);
+    eprintln!("η: velocity Verlet dt 0.005 {reference:?}, shardlow dt 0.02 {swept:?}");
+    let z = (swept.0 - reference.0) / (swept.1.powi(2) + reference.1.powi(2)).sqrt();
+    assert!(z.abs() < 4.0, "η with the sweep {swept:?} against {reference:?} (z = {z:.1})");
+}
