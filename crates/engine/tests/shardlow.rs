@@ -7,7 +7,8 @@
 //! - The reference DPD fluid (ρ = 3, A = 25, γ = 4.5): at dt = 0.04 ⟨T⟩ within 1 % of kBT
 //!   (velocity Verlet at the same step is about 3 % off and must fail it) and P within 1 % of
 //!   the dt = 0.005 value; at dt = 0.02 T, P, g(r) and the self-diffusion coefficient D within
-//!   their errors of the dt = 0.005 run.
+//!   their errors of the dt = 0.005 run; and the shear viscosity from the stress tensor (the
+//!   sweep's impulses carry the thermostat's stress) at dt = 0.02.
 
 mod common;
 
@@ -273,7 +274,8 @@ fn steady_viscosity(integrator: Integrator, dt: f64, seed: u64) -> (f64, f64) {
 
 /// The sweep's impulses carry the thermostat's stress: the shear viscosity from the stress
 /// tensor at dt = 0.02 agrees with velocity Verlet's at dt = 0.005 within 4σ. (Without the
-X
+/// impulses' virial the dissipative part, about 0.16 of η ≈ 0.86 by kinetic theory, would be
+/// missing: some 10σ. Measured: 0.878 ± 0.006 against 0.864 ± 0.015.)
 #[test]
 fn the_sweeps_stress_gives_the_viscosity() {
     let reference = steady_viscosity(Integrator::VelocityVerlet, 0.005, 41);
