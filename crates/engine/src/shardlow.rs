@@ -108,9 +108,9 @@ impl Sweep {
         assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
         if let Some(c) = found {
             assert_eq!(c.slabs.len(), nl.slabs().len(), "the pair cache is of another list");
-            // The sweep trusts the recorded partners to lie in the slab or the next (the
-            // kernel found them in this list) and below N.
-            assert!(c.slabs.iter().all(|s| s.lock().expect("pair cache").j.iter().all(|&j| (j as usize) < n)));
+            // The sweep trusts the recorded partners to lie in the slab or the next and below N:
+            // the kernel found them in this list, built for this many particles.
+            assert_eq!(c.particles, n, "the pair cache is of another list");
         }
         let shared = SharedVelocities(vel.as_mut_ptr());
         let avx2 = level >= Simd::Avx2 && crate::cpu::detected() >= Simd::Avx2;
@@ -384,6 +384,8 @@ impl SlabPairs {
 pub struct PairCache {
     slabs: Vec<std::sync::Mutex<SlabPairs>>,
     key: Option<(u64, u64)>,
+    /// The particle count of the list the kernel read the pairs from (its partners lie below it).
+    particles: usize,
 }
 
 impl PairCache {
@@ -396,9 +398,11 @@ impl PairCache {
         self.key = None;
     }
 
-    /// Marks the cache as holding the pairs of step `step` at list build `build`.
-    pub fn seal(&mut self, step: u64, build: u64) {
+    /// Marks the cache as holding the pairs of step `step` at list build `build`, a list of
+    /// `particles` particles.
+    pub fn seal(&mut self, step: u64, build: u64, particles: usize) {
         self.key = Some((step, build));
+        self.particles = particles;
     }
 
     /// Whether the cache holds the pairs of step `step` at list build `build`.

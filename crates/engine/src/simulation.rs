@@ -675,7 +675,7 @@ impl Simulation {
             for &t in &b.members {
                 let i = self.system.particles.index_of(t);
                 let (r, q) = (self.system.particles.pos[i], at_build[i]);
-                top = top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]]);
+                top = top.with(affine_displacement(&r, q, dg, half_lz));
             }
         }
         let slack = 0.5 * (self.dpd.cutoff() + self.settings.skin) * dg.abs();
@@ -789,7 +789,7 @@ impl Simulation {
         let inputs = pair_inputs(sys, &self.settings, &self.predicted, self.step, record.then_some(&self.found));
         let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
         if record {
-            self.found.seal(self.step, self.nl.rebuilds());
+            self.found.seal(self.step, self.nl.rebuilds(), sys.particles.len());
         }
         let mut bonds =
             if substeps { BondTally::default() } else { sys.bonds.compute(&sys.bx, &sys.particles, &mut force) };
@@ -906,11 +906,19 @@ impl Simulation {
             let p = &self.system.particles;
             for &i in &movers {
                 let (r, q) = (p.pos[i], at[i]);
-                top = top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]]);
+                top = top.with(affine_displacement(&r, q, dg, half_lz));
             }
         }
         (None, top)
     }
+}
+
+/// The displacement of a particle from `q` (its position at the last build) to `r`, relative to
+/// the affine flow of the strain `dg` since the build (box height 2 `half_lz`): what the rebuild
+/// test bounds.
+#[inline(always)]
+fn affine_displacement(r: &[f64; 3], q: [f64; 3], dg: f64, half_lz: f64) -> [f64; 3] {
+    [r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]]
 }
 
 /// What a kick-and-drift pass over the free particles reads besides the particles.
@@ -971,7 +979,7 @@ impl Motion<'_> {
                     let top = match at_build {
                         Some(at) => {
                             let q = at[i];
-                            top.with([r[0] - q[0] - dg * (q[2] - half_lz), r[1] - q[1], r[2] - q[2]])
+                            top.with(affine_displacement(r, q, dg, half_lz))
                         }
                         None => top,
                     };
