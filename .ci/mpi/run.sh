@@ -4,7 +4,8 @@
 # directory (so the default build is not rebuilt; `.ci/run`'s clippy covers the feature), and
 # runs the domain decomposition's checks under mpirun on 1, 2, 3 and 4 ranks (oversubscribing
 # the cores): solvent, polymer, rigid rods, rods under shear, a state moved between rank
-# counts; then the CLI's bench.
+# counts; then the CLI's bench, and `biofilm run` on 2 ranks and killed on 2 and resumed on 3
+# against the same run in one process.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bash .ci/mpi/install.sh
@@ -30,4 +31,21 @@ out=$(mpirun --oversubscribe -np 2 target/mpi/release/biofilm bench polymer --bo
 echo "$out" | grep -q '"ranks": 2' || { echo "bench under mpirun did not report 2 ranks: $out"; exit 1; }
 out=$(mpirun --oversubscribe -np 2 target/mpi/release/biofilm bench biofilm --steps 250 --warmup 5)
 echo "$out" | grep -q '"kinetics_fraction"' || { echo "the biofilm bench under mpirun ran no kinetics: $out"; exit 1; }
+# `biofilm run` under mpirun writes what one process writes: the same samples of N_pp and N_pb
+# and the same crosslink events (T and P agree to the last printed digit or so: the forces are
+# summed in another order; crates/model/tests/run_on_ranks.rs checks them).
+bin=target/mpi/release/biofilm
+runs=$(mktemp -d)
+"$bin" run .ci/mpi/small-biofilm.toml --out "$runs/one" --quiet > /dev/null
+mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/two" --quiet > /dev/null
+mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/moved" --quiet --stop-after 270
+mpirun --oversubscribe -np 3 "$bin" run --resume "$runs/moved" --quiet --ranks-grid 1x1x3 > /dev/null
+grep -q '"ranks": 3' "$runs/moved/version.json" || { echo "the resumed run did not run on 3 ranks"; exit 1; }
+for r in two moved; do
+    cmp <(cut -d, -f1,8,9,13 "$runs/one/timeseries.csv") <(cut -d, -f1,8,9,13 "$runs/$r/timeseries.csv") \
+        || { echo "biofilm run under mpirun ($r): N_pp, N_pb differ from one process"; exit 1; }
+    cmp <(cut -d, -f2-5 "$runs/one/events.csv") <(cut -d, -f2-5 "$runs/$r/events.csv") \
+        || { echo "biofilm run under mpirun ($r): crosslink events differ from one process"; exit 1; }
+    [ -f "$runs/$r/summary.json" ] || { echo "biofilm run under mpirun ($r) wrote no summary"; exit 1; }
+done
 echo "MPI checks passed"

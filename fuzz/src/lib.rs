@@ -172,7 +172,8 @@ pub fn checkpoint(data: &[u8]) -> Result<(), String> {
     }
     let config = Config::from_toml(TINY_CONFIG).expect("the tiny configuration is valid");
     let built = builder::build(&config).map_err(|e| e.to_string())?;
-    let state = ck.restore(&config, built).map_err(|e| format!("{e:#}"))?;
+    let state =
+        ck.restore(&config, built, biofilm_model::dynamics::Decomposition::Whole).map_err(|e| format!("{e:#}"))?;
     let window = config.steps("crosslinks.tau_g", config.crosslinks.tau_g).expect("the tiny configuration is valid");
     let end = state.bio.sim.step().saturating_add(window);
     let kinetics = CrosslinkUpdater::new(&config).map_err(|e| format!("{e:#}"))?;

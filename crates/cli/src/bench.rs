@@ -12,10 +12,11 @@ use biofilm_engine::cpu::Kernels;
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
-use biofilm_engine::{DpdForce, Integrator, Settings, Simulation, System};
+use biofilm_engine::{DpdForce, Integrator, Settings, Simulation, System, Thermo};
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
 use biofilm_model::config::Config;
+use biofilm_model::dynamics::{Decomposition, Dynamics};
 use biofilm_model::files::variant_from_name;
 use biofilm_model::operations::{CrosslinkUpdater, Sampler};
 use biofilm_model::run_loop::{RunLoop, RunState, StepBudget, Trigger};
@@ -240,8 +241,7 @@ struct Tally {
 }
 
 impl Tally {
-    fn add(&mut self, sim: &Simulation) {
-        let th = sim.thermo();
+    fn add(&mut self, th: &Thermo) {
         self.temperature += th.temperature;
         self.pressure += th.pressure();
         self.samples += 1;
@@ -260,75 +260,60 @@ fn time_engine(args: &BenchArgs) -> Result<()> {
         let measure = k.is_multiple_of(every);
         sim.advance(measure)?;
         if measure {
-            tally.add(&sim);
+            tally.add(&sim.thermo());
         }
     }
     report(args, &sim, start.elapsed().as_secs_f64(), rebuilds0, &tally, None)
 }
 
-/// A workload cut over the ranks of `comm`, as [`time_engine`] or [`time_biofilm`] would run
-/// it, the wall time being the slowest rank's; rank 0 prints. For the biofilm every rank builds
-/// the same model (the builder is deterministic) and runs its kinetics window every τ_G on the
-/// decomposed run (`Biofilm::update_crosslinks_decomposed`); the model's own one-process copy of
-/// the system stays in memory beside it.
+/// A solvent or polymer workload cut over the ranks of `comm`, as [`time_engine`] would run it,
+/// the wall time being the slowest rank's; rank 0 prints.
 fn time_decomposed(args: &BenchArgs, comm: &dyn Comm) -> Result<()> {
     let grid = args.ranks_grid.as_deref().map(RankGrid::parse).transpose()?;
-    let (mut sim, mut bio, n_g, n) = match args.workload {
-        Workload::Biofilm => {
-            let config = biofilm_config(args)?;
-            let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
-            let one = &bio.sim;
-            let d = Decomposed::new(comm, &one.system, one.dpd().clone(), one.settings().clone(), grid, one.step())?;
-            let n_g = config.steps("crosslinks.tau_g", config.crosslinks.tau_g)?.max(1);
-            let n = one.system.particles.len();
-            (d, Some(bio), n_g, n)
-        }
-        _ => {
-            let (sys, dpd, settings) = workload(args).context("building the workload")?;
-            let n = sys.particles.len();
-            (Decomposed::new(comm, &sys, dpd, settings, grid, 0)?, None, 0, n)
-        }
-    };
-    // One step, then the kinetics window when one is due; returns the window's seconds.
-    let mut step = |sim: &mut Decomposed, k: u64, measure: bool| -> Result<f64> {
-        sim.advance(measure)?;
-        let Some(bio) = bio.as_mut().filter(|_| k.is_multiple_of(n_g)) else { return Ok(0.0) };
-        let clock = Instant::now();
-        bio.update_crosslinks_decomposed(sim);
-        Ok(clock.elapsed().as_secs_f64())
-    };
-    for k in 1..=args.warmup {
-        step(&mut sim, k, false)?;
-    }
+    let (sys, dpd, settings) = workload(args).context("building the workload")?;
+    let n = sys.particles.len();
+    let mut sim = Decomposed::new(comm, &sys, dpd, settings, grid, 0)?;
+    drop(sys);
+    sim.run(args.warmup)?;
     let rebuilds0 = sim.rebuilds();
     let mut tally = Tally::default();
     let every = args.sample_every.max(1);
-    let mut kinetics_s = 0.0;
     let start = Instant::now();
     for k in args.warmup + 1..=args.warmup + args.steps {
         let measure = k.is_multiple_of(every);
-        kinetics_s += step(&mut sim, k, measure)?;
+        sim.advance(measure)?;
         if measure {
-            let th = sim.thermo();
-            tally.temperature += th.temperature;
-            tally.pressure += th.pressure();
-            tally.samples += 1;
+            tally.add(&sim.thermo());
         }
     }
-    let wall = comm.max(start.elapsed().as_secs_f64());
-    let kinetics = comm.max(kinetics_s) / wall;
+    report_ranks(args, &sim, n, start.elapsed().as_secs_f64(), rebuilds0, &tally, None)
+}
+
+/// Prints (on rank 0) the JSON result of a run on ranks that ended in `sim`: `wall` and
+/// `kinetics_s` are this rank's seconds, and the slowest rank's are reported (collective).
+fn report_ranks(
+    args: &BenchArgs,
+    sim: &Decomposed,
+    n: usize,
+    wall: f64,
+    rebuilds0: u64,
+    tally: &Tally,
+    kinetics_s: Option<f64>,
+) -> Result<()> {
+    let comm = sim.comm();
+    let wall = comm.max(wall);
+    let kinetics = kinetics_s.map(|k| comm.max(k) / wall);
     let ghosts = comm.sum(&[sim.ghosts() as f64])[0] / comm.size() as f64;
     if comm.rank() != 0 {
         return Ok(());
     }
-    let rebuilds = sim.rebuilds() - rebuilds0;
     let result = BenchResult {
         ranks: comm.size(),
         rank_grid: Some(sim.grid().dims),
         ghosts_per_rank: Some(ghosts),
         kernels: Some(sim.kernels().clone()),
-        kinetics_fraction: matches!(args.workload, Workload::Biofilm).then_some(kinetics),
-        ..BenchResult::common(args, n, wall, rebuilds, &tally)
+        kinetics_fraction: kinetics,
+        ..BenchResult::common(args, n, wall, sim.rebuilds() - rebuilds0, tally)
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(())
@@ -356,26 +341,40 @@ fn biofilm_config(args: &BenchArgs) -> Result<Config> {
 }
 
 /// The default biofilm (`biofilm config`) with its box edge, seed, threads and skin from `args`,
-/// run by the model's run loop with its crosslink updater and a sampler; the kinetics' share of
-/// the timed wall time is reported.
-fn time_biofilm(args: &BenchArgs) -> Result<()> {
+/// run by the model's run loop with its crosslink updater and a sampler, in this process or
+/// cut over ranks (where every rank builds the same model and the kinetics stays one global
+/// process); the kinetics' share of the timed wall time is reported.
+fn time_biofilm(args: &BenchArgs, decomposition: Decomposition) -> Result<()> {
     let config = biofilm_config(args)?;
-    let bio = Biofilm::new(&config, builder::build(&config).context("building the biofilm")?)?;
+    let built = builder::build(&config).context("building the biofilm")?;
+    let n = built.roles.len();
+    let bio = Biofilm::new_on(&config, built, decomposition)?;
     let mut tally = Tally::default();
     let samples = Trigger::periodic(args.sample_every).from(args.warmup + 1);
     let mut run = RunLoop::new(RunState::new(bio)).with(CrosslinkUpdater::new(&config)?).with(Sampler::new(
         &mut tally,
         samples,
-        |t: &mut Tally, s: &RunState| t.add(&s.bio.sim),
+        |t: &mut Tally, s: &RunState| t.add(&s.bio.sim.thermo()),
     ));
     run.run(args.warmup, &mut StepBudget::unlimited())?;
-    let (rebuilds0, kinetics0) = (run.state.bio.sim.neighbour_list().rebuilds(), run.state.kinetics_wall_s);
+    let (rebuilds0, kinetics0) = (rebuilds(&run.state.bio.sim), run.state.kinetics_wall_s);
     let start = Instant::now();
     run.run(args.warmup + args.steps, &mut StepBudget::unlimited())?;
     let wall = start.elapsed().as_secs_f64();
     let state = run.into_state();
-    let kinetics = (state.kinetics_wall_s - kinetics0) / wall;
-    report(args, &state.bio.sim, wall, rebuilds0, &tally, Some(kinetics))
+    let kinetics_s = state.kinetics_wall_s - kinetics0;
+    match &state.bio.sim {
+        Dynamics::One(sim) => report(args, sim, wall, rebuilds0, &tally, Some(kinetics_s / wall)),
+        Dynamics::Ranks(d) => report_ranks(args, d, n, wall, rebuilds0, &tally, Some(kinetics_s)),
+    }
+}
+
+/// Neighbour-list rebuilds so far.
+fn rebuilds(sim: &Dynamics) -> u64 {
+    match sim {
+        Dynamics::One(s) => s.neighbour_list().rebuilds(),
+        Dynamics::Ranks(d) => d.rebuilds(),
+    }
 }
 
 /// Prints the JSON result of `wall` seconds of timed steps that ended in `sim`.
@@ -400,29 +399,31 @@ fn report(
     Ok(())
 }
 
-/// Runs the benchmark and prints one JSON object.
-pub fn run(args: &BenchArgs) -> Result<()> {
-    #[cfg(feature = "mpi")]
-    if biofilm_engine::domain::MpiComm::launched() {
-        let comm = biofilm_engine::domain::MpiComm::init()?;
+/// Runs the benchmark and prints one JSON object: in this process, on the MPI ranks it was
+/// launched on (`comm`), or on `--ranks` thread ranks.
+pub fn run(args: &BenchArgs, comm: Option<&dyn Comm>) -> Result<()> {
+    anyhow::ensure!(
+        !(matches!(args.workload, Workload::Biofilm) && args.shear != 0.0),
+        "--shear is for the solvent and polymer workloads"
+    );
+    let on = |comm: &dyn Comm| -> Result<()> {
+        match args.workload {
+            Workload::Biofilm => {
+                let grid = args.ranks_grid.as_deref().map(RankGrid::parse).transpose()?;
+                time_biofilm(args, Decomposition::Ranks { comm, grid })
+            }
+            _ => time_decomposed(args, comm),
+        }
+    };
+    if let Some(comm) = comm {
         anyhow::ensure!(args.ranks == 1, "--ranks is for a run without MPI; under mpirun the MPI ranks are used");
-        anyhow::ensure!(
-            !(matches!(args.workload, Workload::Biofilm) && args.shear != 0.0),
-            "--shear is for the solvent and polymer workloads"
-        );
-        return time_decomposed(args, &comm);
+        return on(comm);
     }
     if args.ranks > 1 || args.ranks_grid.is_some() {
-        anyhow::ensure!(
-            !(matches!(args.workload, Workload::Biofilm) && args.shear != 0.0),
-            "--shear is for the solvent and polymer workloads"
-        );
-        let results = ThreadComm::run(args.ranks as usize, |comm| time_decomposed(args, comm));
-        return results.into_iter().collect();
+        return ThreadComm::run(args.ranks as usize, |comm| on(comm)).into_iter().collect();
     }
     match args.workload {
-        Workload::Biofilm if args.shear != 0.0 => anyhow::bail!("--shear is for the solvent and polymer workloads"),
-        Workload::Biofilm => time_biofilm(args),
+        Workload::Biofilm => time_biofilm(args, Decomposition::Whole),
         _ => time_engine(args),
     }
 }

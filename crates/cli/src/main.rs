@@ -8,6 +8,7 @@ mod rheo;
 mod run;
 mod sweep;
 
+use biofilm_engine::domain::Comm;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -57,15 +58,35 @@ fn main() -> ExitCode {
         // SAFETY: set before any other thread exists (rayon's pool starts later, in the command).
         unsafe { std::env::set_var("RUST_LIB_BACKTRACE", "1") };
     }
-    match dispatch(cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) if debug => {
-            eprintln!("error: {e:?}");
-            ExitCode::FAILURE
-        }
-        Err(e) => {
-            // The message and its causes on one line; never the backtrace RUST_BACKTRACE made.
+    #[cfg(feature = "mpi")]
+    let mpi = match biofilm_engine::domain::MpiComm::launched().then(biofilm_engine::domain::MpiComm::init) {
+        None => None,
+        Some(Ok(comm)) => Some(comm),
+        Some(Err(e)) => {
             eprintln!("error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
+    #[cfg(feature = "mpi")]
+    let comm = mpi.as_ref().map(|c| c as &dyn Comm);
+    #[cfg(not(feature = "mpi"))]
+    let comm: Option<&dyn Comm> = None;
+    match dispatch(cli.command, comm) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The message and its causes on one line (with --debug, also where it arose; never
+            // the backtrace RUST_BACKTRACE made). On ranks, the rank that failed says so and
+            // ends every rank: the others would wait for its messages for ever.
+            let rank = comm.filter(|c| c.size() > 1).map(|c| format!(" (rank {} of {})", c.rank(), c.size()));
+            if debug {
+                eprintln!("error{}: {e:?}", rank.as_deref().unwrap_or(""));
+            } else {
+                eprintln!("error{}: {e:#}", rank.as_deref().unwrap_or(""));
+            }
+            #[cfg(feature = "mpi")]
+            if let Some(mpi) = mpi.as_ref().filter(|c| c.size() > 1) {
+                mpi.abort(1);
+            }
             ExitCode::FAILURE
         }
     }
@@ -78,32 +99,32 @@ fn launched_ranks() -> Option<usize> {
 }
 
 /// Refuses to run `command` as one of several processes of an MPI launch where each would run
-/// the whole job on its own (and write the same files): only `bench`, in a build with the `mpi`
-/// feature, runs across ranks.
+/// the whole job on its own (and write the same files): only `bench` and `run`, in a build with
+/// the `mpi` feature, run across ranks.
 fn check_launch(command: &Command) -> anyhow::Result<()> {
     let Some(ranks) = launched_ranks().filter(|&n| n > 1) else { return Ok(()) };
-    let is_bench = matches!(command, Command::Bench(_));
     if !cfg!(feature = "mpi") {
         anyhow::bail!(
             "started as one of {ranks} MPI processes, but this biofilm was built without MPI: each process \
              would run the whole job alone; build with `cargo build --release -p biofilm-cli --features mpi` \
-             (for `bench`), or run without mpirun and use threads"
+             (for `run` and `bench`), or run without mpirun and use threads"
         );
     }
-    if !is_bench {
+    if !matches!(command, Command::Bench(_) | Command::Run(_)) {
         anyhow::bail!(
-            "started as one of {ranks} MPI processes: only `biofilm bench` runs across MPI ranks so far; \
-             run this command without mpirun (it uses threads: run.threads)"
+            "started as one of {ranks} MPI processes: only `biofilm run` and `biofilm bench` run across MPI \
+             ranks; run this command without mpirun (it uses threads: run.threads), or give each sweep \
+             point its own `mpirun biofilm run` (`biofilm sweep --emit-slurm --tasks-per-point N`)"
         );
     }
     Ok(())
 }
 
-fn dispatch(command: Command) -> anyhow::Result<()> {
+fn dispatch(command: Command, comm: Option<&dyn Comm>) -> anyhow::Result<()> {
     check_launch(&command)?;
     match command {
-        Command::Bench(args) => bench::run(&args),
-        Command::Run(args) => run::run(&args),
+        Command::Bench(args) => bench::run(&args, comm),
+        Command::Run(args) => run::run(&args, comm),
         Command::Config(args) => run::config(&args),
         Command::Sweep(args) => sweep::run(&args),
         Command::CheckKinetics(args) => check_kinetics::run(&args),

@@ -2,7 +2,9 @@
 //! [`biofilm_model::runner`].
 
 use anyhow::{Context, Result, bail};
+use biofilm_engine::domain::{Comm, RankGrid};
 use biofilm_model::config::Config;
+use biofilm_model::dynamics::Decomposition;
 use biofilm_model::runner;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -61,6 +63,10 @@ pub struct RunArgs {
     /// Build and run even if the estimated memory exceeds what this machine has available.
     #[arg(long)]
     no_memory_check: bool,
+    /// Under `mpirun` (a build with `--features mpi`): the rank grid PXxPYxPZ (default: the
+    /// grid with the fewest ghosts).
+    #[arg(long, value_name = "PXxPYxPZ")]
+    ranks_grid: Option<String>,
 }
 
 /// Prints the documented configuration.
@@ -75,8 +81,19 @@ fn read_config(path: &PathBuf) -> Result<Config> {
     Config::from_toml(&text).with_context(|| format!("in {}", path.display()))
 }
 
-/// Runs the model and writes the output directory.
-pub fn run(args: &RunArgs) -> Result<()> {
+/// Runs the model and writes the output directory: in this process, or cut over the MPI ranks
+/// it was launched on (`comm`, of more than one rank), where rank 0 prints and writes.
+pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
+    let comm = comm.filter(|c| c.size() > 1);
+    let grid = args.ranks_grid.as_deref().map(RankGrid::parse).transpose()?;
+    if grid.is_some() && comm.is_none() {
+        bail!("--ranks-grid cuts a run over MPI ranks: start it with `mpirun -np N` (a build with --features mpi)");
+    }
+    let decomposition = match comm {
+        None => Decomposition::Whole,
+        Some(comm) => Decomposition::Ranks { comm, grid },
+    };
+    let root = comm.is_none_or(|c| c.rank() == 0);
     let (config, out, resume) = match &args.resume {
         Some(dir) => {
             if !dir.join("checkpoint.json").exists() {
@@ -95,7 +112,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if !args.no_memory_check {
         biofilm_model::memory::check(&config, 1)?;
     }
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
+    let bar = if args.quiet || !root { ProgressBar::hidden() } else { ProgressBar::new(0) };
     let steps = ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?;
     bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} solvent beads placed")?);
     let mut progress = |report: runner::Report| match report {
@@ -103,6 +120,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             bar.set_length(all as u64);
             bar.set_position(placed as u64);
         }
+        runner::Report::Built(_) if !root => {}
         runner::Report::Built(r) => {
             bar.set_style(steps.clone());
             bar.suspend(|| eprintln!(
@@ -124,7 +142,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             }
         }
     };
-    let summary = runner::run(&config, &out, resume, args.stop_after, &mut progress)?;
+    let summary = runner::run_on(decomposition, &config, &out, resume, args.stop_after, &mut progress)?;
     bar.finish();
     if let Some(s) = summary {
         println!("{}", serde_json::to_string_pretty(&s)?);

@@ -1,9 +1,15 @@
-//! A running biofilm: the engine simulation plus the crosslink kinetics applied to its bonds
-//! every τ_G, and the model's observables. The crosslinks are the engine's bonds of types
-//! `crosslink_pp` and `crosslink_pb`: nothing else records who is bound to whom.
+//! A running biofilm: the engine's dynamics (in one process, or cut over ranks) plus the
+//! crosslink kinetics applied to its bonds every τ_G, and the model's observables. The
+//! crosslinks are the engine's bonds of types `crosslink_pp` and `crosslink_pb`: nothing else
+//! records who is bound to whom.
+//!
+//! On ranks every rank holds the whole `Biofilm` but its dynamics' one domain; the kinetics
+//! object is held whole by every rank and, fed the same candidates and links (gathered from
+//! every rank in tag order), draws the same events on all of them.
 
 use crate::builder::{self, Built, Role, bond_types};
 use crate::config::Config;
+use crate::dynamics::{Decomposition, Dynamics};
 use crate::kinetics::{Candidate, Channel, Crosslinker, Event, EventKind, Link};
 use crate::rng_streams;
 use biofilm_engine::domain::Decomposed;
@@ -64,9 +70,9 @@ fn engine_settings(config: &Config) -> Settings {
 }
 
 /// The simulation and its crosslinks.
-pub struct Biofilm {
-    /// The engine simulation.
-    pub sim: Simulation,
+pub struct Biofilm<'c> {
+    /// The engine's dynamics.
+    pub sim: Dynamics<'c>,
     /// The configuration it was built from.
     pub config: Config,
     roles: Vec<Role>,
@@ -75,11 +81,18 @@ pub struct Biofilm {
     chains: Vec<Vec<u32>>,
 }
 
-impl Biofilm {
-    /// Starts the simulation of a built system, after letting it settle for `run.settle` with
-    /// hardened shells (see [`crate::config::Run::settle`]): the settled positions and
-    /// velocities are the state at step 0.
+impl<'c> Biofilm<'c> {
+    /// Starts the simulation of a built system in this process, after letting it settle for
+    /// `run.settle` with hardened shells (see [`crate::config::Run::settle`]): the settled
+    /// positions and velocities are the state at step 0.
     pub fn new(config: &Config, built: Built) -> Result<Self, EngineError> {
+        Self::new_on(config, built, Decomposition::Whole)
+    }
+
+    /// The same on `decomposition`. On ranks every rank builds the same system (the builder is
+    /// deterministic) and settles it whole in its own process — the settling is short, and so
+    /// every decomposition starts from the same bits — then takes its domain of it.
+    pub fn new_on(config: &Config, built: Built, decomposition: Decomposition<'c>) -> Result<Self, EngineError> {
         let settings = engine_settings(config);
         let settle_steps = (config.run.settle / config.run.dt).round() as u64;
         let sim = if settle_steps > 0 {
@@ -87,18 +100,35 @@ impl Biofilm {
             let settle = Settings { seed: rng_streams::settle(config.run.seed), ..settings.clone() };
             let mut sim = Simulation::new(built.system, hardened, settle)?;
             sim.run(settle_steps)?;
-            sim.restart(built.dpd, settings)?
+            match decomposition {
+                Decomposition::Whole => Dynamics::One(sim.restart(built.dpd, settings)?),
+                Decomposition::Ranks { comm, grid } => {
+                    Dynamics::Ranks(Decomposed::new(comm, &sim.system, built.dpd, settings, grid, 0)?)
+                }
+            }
         } else {
-            Simulation::new(built.system, built.dpd, settings)?
+            match decomposition {
+                Decomposition::Whole => Dynamics::One(Simulation::new(built.system, built.dpd, settings)?),
+                Decomposition::Ranks { comm, grid } => {
+                    Dynamics::Ranks(Decomposed::new(comm, &built.system, built.dpd, settings, grid, 0)?)
+                }
+            }
         };
-        Ok(Self::with_simulation(config, built.roles, sim))
+        Ok(Self::with_dynamics(config, built.roles, sim))
     }
 
-    /// Continues from a checkpoint: `built` is the freshly built model of `config` (for the
-    /// roles and pair force; its system is not used), `state` the saved simulation (its shear
-    /// protocol included), `window` the index of the next kinetics window. The saved simulation
-    /// must hold as many particles as `config` builds (one role per bead).
-    pub fn restore(config: &Config, built: Built, state: SimulationState, window: u64) -> Result<Self, EngineError> {
+    /// Continues from a checkpoint on `decomposition` (any number of ranks, whatever the number
+    /// that wrote it): `built` is the freshly built model of `config` (for the roles and pair
+    /// force; its system is not used), `state` the saved simulation (its shear protocol
+    /// included), `window` the index of the next kinetics window. The saved simulation must hold
+    /// as many particles as `config` builds (one role per bead).
+    pub fn restore(
+        config: &Config,
+        built: Built,
+        state: SimulationState,
+        window: u64,
+        decomposition: Decomposition<'c>,
+    ) -> Result<Self, EngineError> {
         let (saved, n) = (state.system.particles.len(), built.roles.len());
         if saved != n {
             return Err(EngineError::invalid(
@@ -107,13 +137,19 @@ impl Biofilm {
                 format!("{n}, the beads of the configuration (is the checkpoint from another configuration?)"),
             ));
         }
-        let sim = Simulation::from_state(state, built.dpd, engine_settings(config))?;
-        let mut bio = Self::with_simulation(config, built.roles, sim);
+        let settings = engine_settings(config);
+        let sim = match decomposition {
+            Decomposition::Whole => Dynamics::One(Simulation::from_state(state, built.dpd, settings)?),
+            Decomposition::Ranks { comm, grid } => {
+                Dynamics::Ranks(Decomposed::from_state(comm, state, built.dpd, settings, grid)?)
+            }
+        };
+        let mut bio = Self::with_dynamics(config, built.roles, sim);
         bio.window = window;
         Ok(bio)
     }
 
-    fn with_simulation(config: &Config, roles: Vec<Role>, sim: Simulation) -> Self {
+    fn with_dynamics(config: &Config, roles: Vec<Role>, sim: Dynamics<'c>) -> Self {
         let mut chains = vec![Vec::new(); config.polymers.chains];
         for (t, r) in roles.iter().enumerate() {
             if let Role::Polymer(c) = r {
@@ -151,102 +187,105 @@ impl Biofilm {
         }
     }
 
-    fn distance(&self, a: u32, b: u32) -> f64 {
-        let p = &self.sim.system.particles;
-        let (i, j) = (p.index_of(a), p.index_of(b));
-        let d = self.sim.system.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
-        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-    }
-
-    /// Eligible pairs (by type rules and distance r_min ≤ l ≤ r_max) from the neighbour list.
+    /// Eligible pairs (by type rules and distance r_min ≤ l ≤ r_max) from the neighbour list,
+    /// by increasing tags (collective on ranks: gathered from every rank).
     pub fn candidates(&self) -> Vec<Candidate> {
-        let p = &self.sim.system.particles;
         let (r_min, r_max) = (self.config.crosslinks.r_min, self.config.crosslinks.r_max);
-        let mut out = Vec::new();
-        for (i, j) in self.sim.neighbour_list().pairs() {
-            let (a, b) = (p.tag[i], p.tag[j]);
-            if let Some(channel) = self.channel(a, b) {
-                let length = self.distance(a, b);
-                if (r_min..=r_max).contains(&length) {
-                    out.push(Candidate { a: a.min(b), b: a.max(b), channel, length });
-                }
+        let candidate = |a: u32, b: u32, length: f64| {
+            let channel = self.channel(a, b)?;
+            (r_min..=r_max).contains(&length).then_some(Candidate { a: a.min(b), b: a.max(b), channel, length })
+        };
+        let mut out: Vec<Candidate> = match &self.sim {
+            Dynamics::One(sim) => {
+                let (p, bx) = (&sim.system.particles, &sim.system.bx);
+                sim.neighbour_list()
+                    .pairs()
+                    .filter_map(|(i, j)| {
+                        let (a, b) = (p.tag[i], p.tag[j]);
+                        self.channel(a, b)?;
+                        let d = bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+                        candidate(a, b, (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+                    })
+                    .collect()
             }
-        }
+            Dynamics::Ranks(d) => d
+                .pairs_within(r_max.next_up(), |a, b| self.channel(a, b).is_some())
+                .into_iter()
+                .filter_map(|(a, b, length)| candidate(a, b, length))
+                .collect(),
+        };
         // The pair list's order depends on the storage order; the kinetics must not.
         out.sort_by_key(|c| (c.a, c.b));
         out
     }
 
     /// The current crosslinks (the engine's crosslink bonds) with their lengths, by increasing
-    /// first tag (the order of the bond list depends on past removals; the kinetics must not).
+    /// first tag (the order of the bond list depends on past removals; the kinetics must not);
+    /// collective on ranks.
     pub fn links(&self) -> Vec<Link> {
-        crosslinks_in(&self.sim.system.bonds)
-            .into_iter()
-            .map(|(a, b, channel)| Link { a, b, channel, length: self.distance(a, b) })
-            .collect()
+        let links = crosslinks_in(self.sim.bonds());
+        let lengths: Vec<f64> = match &self.sim {
+            Dynamics::One(sim) => {
+                let (p, bx) = (&sim.system.particles, &sim.system.bx);
+                links
+                    .iter()
+                    .map(|&(a, b, _)| {
+                        let (i, j) = (p.index_of(a), p.index_of(b));
+                        let d = bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+                        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+                    })
+                    .collect()
+            }
+            Dynamics::Ranks(d) => d.bond_lengths(&links.iter().map(|l| (l.0, l.1)).collect::<Vec<_>>()),
+        };
+        links.iter().zip(lengths).map(|(&(a, b, channel), length)| Link { a, b, channel, length }).collect()
     }
 
-    /// One kinetics update: runs the window and applies its events to the bonds.
+    /// One kinetics update: runs the window and applies its events to the bonds (collective on
+    /// ranks, where every rank draws the same events and applies them to its copy).
     pub fn update_crosslinks(&mut self) -> Vec<Event> {
         let (cands, links) = (self.candidates(), self.links());
         let events = self.kinetics.window(self.window, &cands, &links);
         self.window += 1;
-        apply_events(&events, &mut self.sim.system.bonds);
-        events
-    }
-
-    /// [`Self::update_crosslinks`] for a run of this biofilm's system cut over ranks (`d`,
-    /// collective): the candidates and links are gathered from every rank in tag order, so the
-    /// one kinetics process, held whole by every rank, draws the same events on all of them and
-    /// each applies them to its copy of the bonds. This biofilm's own simulation is not touched.
-    pub fn update_crosslinks_decomposed(&mut self, d: &mut Decomposed) -> Vec<Event> {
-        let (r_min, r_max) = (self.config.crosslinks.r_min, self.config.crosslinks.r_max);
-        let cands: Vec<Candidate> = d
-            .pairs_within(r_max.next_up(), |a, b| self.channel(a, b).is_some())
-            .into_iter()
-            .filter(|&(_, _, l)| l >= r_min)
-            .map(|(a, b, length)| Candidate { a, b, channel: self.channel(a, b).expect("filtered"), length })
-            .collect();
-        let links = crosslinks_in(d.bonds());
-        let lengths = d.bond_lengths(&links.iter().map(|l| (l.0, l.1)).collect::<Vec<_>>());
-        let links: Vec<Link> =
-            links.iter().zip(lengths).map(|(&(a, b, channel), length)| Link { a, b, channel, length }).collect();
-        let events = self.kinetics.window(self.window, &cands, &links);
-        self.window += 1;
-        apply_events(&events, d.bonds_mut());
+        apply_events(&events, self.sim.bonds_mut());
         events
     }
 
     /// Number of (p–p, p–b) crosslinks.
     pub fn counts(&self) -> (usize, usize) {
-        let bonds = self.sim.system.bonds.list();
+        let bonds = self.sim.bonds().list();
         let of = |kind| bonds.iter().filter(|b| b.kind == kind).count();
         (of(bond_types::CROSSLINK_PP), of(bond_types::CROSSLINK_PB))
     }
 
-    /// Mean radius of gyration of the chains, from unwrapped positions.
+    /// Mean radius of gyration of the chains, from unwrapped positions (collective on ranks).
     pub fn radius_of_gyration(&self) -> f64 {
-        let sys = &self.sim.system;
-        let p = &sys.particles;
+        if self.chains.is_empty() {
+            return 0.0;
+        }
+        let tags: Vec<u32> = self.chains.concat();
+        let all = self.sim.unwrapped_positions(&tags);
         let mut total = 0.0;
+        let mut at = 0;
         for chain in &self.chains {
-            let r: Vec<[f64; 3]> =
-                chain.iter().map(|&t| sys.bx.unwrap(p.pos[p.index_of(t)], p.image[p.index_of(t)])).collect();
+            let r = &all[at..at + chain.len()];
+            at += chain.len();
             let n = r.len() as f64;
             let c: [f64; 3] = std::array::from_fn(|k| r.iter().map(|x| x[k]).sum::<f64>() / n);
             total += (r.iter().map(|x| (0..3).map(|k| (x[k] - c[k]).powi(2)).sum::<f64>()).sum::<f64>() / n).sqrt();
         }
-        if self.chains.is_empty() { 0.0 } else { total / self.chains.len() as f64 }
+        total / self.chains.len() as f64
     }
 
-    /// All observables now (the engine's virial and energies come from its last measured step).
+    /// All observables now (the engine's virial and energies come from its last measured step;
+    /// collective on ranks).
     pub fn observables(&self) -> Observables {
         let th = self.sim.thermo();
-        let n = self.sim.system.particles.len() as f64;
+        let n = self.roles.len() as f64;
         let (n_pp, n_pb) = self.counts();
         let total = (n_pp + n_pb) as f64;
         let mut anchored = std::collections::BTreeSet::new();
-        for l in self.sim.system.bonds.list().iter().filter(|b| b.kind == bond_types::CROSSLINK_PB) {
+        for l in self.sim.bonds().list().iter().filter(|b| b.kind == bond_types::CROSSLINK_PB) {
             for t in [l.a, l.b] {
                 if let Role::Sticky(body) = self.roles[t as usize] {
                     anchored.insert(body);
@@ -287,7 +326,7 @@ mod tests {
                     [polymers]\nchains = 2\nlength = 6\n[run]\nthreads = 1\n";
         let config = Config::from_toml(text).unwrap();
         let mut bio = Biofilm::new(&config, build(&config).unwrap()).unwrap();
-        let snapshot = Snapshot::capture(&mut bio);
+        let snapshot = Snapshot::capture(&mut bio).unwrap();
         let mut other = config.clone();
         other.bx.density = 1.0;
         let e = snapshot.restore(&other, build(&other).unwrap()).err().expect("refused").to_string();

@@ -10,6 +10,7 @@ pub mod analyze;
 pub mod biofilm;
 pub mod builder;
 pub mod config;
+pub mod dynamics;
 pub mod fault;
 pub mod files;
 pub mod kinetics;

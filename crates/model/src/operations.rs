@@ -103,17 +103,23 @@ impl LogFile {
     }
 }
 
+/// Opens a writer's log file at `path`, or none on a rank that writes nothing.
+fn open_log(path: Option<&Path>, header: &str, saved: Option<&serde_json::Value>) -> Result<Option<LogFile>> {
+    path.map(|p| LogFile::open(p, header, saved)).transpose()
+}
+
 /// Writes `events.csv`: every crosslink creation and breakage with its time.
 pub struct EventsWriter {
-    log: LogFile,
+    log: Option<LogFile>,
     trigger: Trigger,
 }
 
 impl EventsWriter {
     /// Writes `path` on the kinetics schedule of `config`: a new file, or the one a checkpoint
-    /// `saved` continued.
-    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
-        Ok(Self { log: LogFile::open(path, events::HEADER, saved)?, trigger: CrosslinkUpdater::schedule(config)? })
+    /// `saved` continued. `None` on a rank that writes nothing (all but rank 0 of a run on
+    /// ranks).
+    pub fn open(path: Option<&Path>, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        Ok(Self { log: open_log(path, events::HEADER, saved)?, trigger: CrosslinkUpdater::schedule(config)? })
     }
 }
 
@@ -125,19 +131,21 @@ impl Operation for EventsWriter {
         self.trigger
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
-        for (t0, e) in &state.events {
-            events::write_event(&mut self.log.file, *t0, e)?;
+        if let Some(log) = &mut self.log {
+            for (t0, e) in &state.events {
+                events::write_event(&mut log.file, *t0, e)?;
+            }
         }
         Ok(())
     }
     fn save(&mut self) -> Result<serde_json::Value> {
-        self.log.save()
+        self.log.as_mut().map_or(Ok(serde_json::Value::Null), LogFile::save)
     }
 }
 
 /// Writes `timeseries.csv`: the model's observables every `run.thermo_every`.
 pub struct TimeseriesWriter {
-    log: LogFile,
+    log: Option<LogFile>,
     trigger: Trigger,
 }
 
@@ -147,9 +155,10 @@ impl TimeseriesWriter {
         Ok(Trigger::periodic(config.steps("run.thermo_every", config.run.thermo_every)?).from(1))
     }
 
-    /// Writes `path`: a new file, or the one a checkpoint `saved` continued.
-    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
-        Ok(Self { log: LogFile::open(path, timeseries::HEADER, saved)?, trigger: Self::schedule(config)? })
+    /// Writes `path`: a new file, or the one a checkpoint `saved` continued; `None` on a rank
+    /// that only takes part in the samples (collective on ranks).
+    pub fn open(path: Option<&Path>, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        Ok(Self { log: open_log(path, timeseries::HEADER, saved)?, trigger: Self::schedule(config)? })
     }
 }
 
@@ -165,18 +174,20 @@ impl Operation for TimeseriesWriter {
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
         let o = state.bio.observables();
-        writeln!(self.log.file, "{}", timeseries::line(&o))?;
+        if let Some(log) = &mut self.log {
+            writeln!(log.file, "{}", timeseries::line(&o))?;
+        }
         state.sample = Some(o);
         Ok(())
     }
     fn save(&mut self) -> Result<serde_json::Value> {
-        self.log.save()
+        self.log.as_mut().map_or(Ok(serde_json::Value::Null), LogFile::save)
     }
 }
 
 /// Writes `trajectory.gsd`: a frame every `run.trajectory_every`, step 0 included.
 pub struct TrajectoryWriter {
-    gsd: GsdWriter,
+    gsd: Option<GsdWriter>,
     trigger: Trigger,
 }
 
@@ -185,15 +196,17 @@ impl TrajectoryWriter {
         Ok(Trigger::periodic(config.steps("run.trajectory_every", config.run.trajectory_every)?))
     }
 
-    /// Writes `path`: a new file, or the one a checkpoint `saved` (its frame count) continued.
-    pub fn open(path: &Path, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
-        let gsd = match saved {
-            None => GsdWriter::create(path, concat!("biofilm ", env!("CARGO_PKG_VERSION")))?,
-            Some(saved) => {
+    /// Writes `path`: a new file, or the one a checkpoint `saved` (its frame count) continued;
+    /// `None` on a rank that only helps gather the frames (collective on ranks).
+    pub fn open(path: Option<&Path>, config: &Config, saved: Option<&serde_json::Value>) -> Result<Self> {
+        let gsd = match (path, saved) {
+            (None, _) => None,
+            (Some(path), None) => Some(GsdWriter::create(path, concat!("biofilm ", env!("CARGO_PKG_VERSION")))?),
+            (Some(path), Some(saved)) => {
                 let frames = saved
                     .as_u64()
                     .with_context(|| format!("the checkpoint holds no frame count for {}", path.display()))?;
-                GsdWriter::append_keeping(path, frames)?
+                Some(GsdWriter::append_keeping(path, frames)?)
             }
         };
         Ok(Self { gsd, trigger: Self::schedule(config)? })
@@ -208,10 +221,14 @@ impl Operation for TrajectoryWriter {
         self.trigger
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
-        Ok(self.gsd.write_frame(state.step(), &state.bio.sim.system, &bond_types::NAMES)?)
+        let system = state.bio.sim.system();
+        if let Some(gsd) = &mut self.gsd {
+            gsd.write_frame(state.step(), &system, &bond_types::NAMES)?;
+        }
+        Ok(())
     }
     fn save(&mut self) -> Result<serde_json::Value> {
-        Ok(self.gsd.frames().into())
+        Ok(self.gsd.as_ref().map_or(serde_json::Value::Null, |g| g.frames().into()))
     }
 }
 
@@ -271,7 +288,8 @@ impl Operation for StartShear {
         Trigger::at(self.at)
     }
     fn act(&mut self, state: &mut RunState) -> Result<()> {
-        Ok(state.bio.sim.set_shear(self.shear)?)
+        let sim = state.bio.sim.one_mut().context("a shear protocol starts mid-run in one process only")?;
+        Ok(sim.set_shear(self.shear)?)
     }
 }
 

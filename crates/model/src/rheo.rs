@@ -19,6 +19,7 @@
 use crate::biofilm::Biofilm;
 use crate::builder::{self, bond_types};
 use crate::config::Config;
+use crate::dynamics::Decomposition;
 use crate::files::rheology;
 use crate::operations::{CrosslinkUpdater, Sampler, StartShear};
 use crate::rng_streams;
@@ -225,7 +226,7 @@ fn measure<R: Serialize + DeserializeOwned>(
         let ck = Checkpoint::read(ckpt)?;
         record = serde_json::from_value(ck.operation("sampler"))
             .with_context(|| format!("{}: the sampler's record", ckpt.display()))?;
-        ck.restore(&cfg, built)?
+        ck.restore(&cfg, built, Decomposition::Whole)?
     };
     let ckpt_every = cfg.steps("run.checkpoint_every", cfg.run.checkpoint_every)?.max(1);
     let end = unit.eq + unit.steps;
@@ -488,7 +489,7 @@ fn green_kubo(
         let unit = Unit { replica: r, eq, steps, every: 1, shear: Shear::None };
         let sample = |rec: &mut GkRecord, s: &RunState| {
             let b = &s.bio;
-            let (volume, kt) = (b.sim.system.bx.volume(), b.sim.dpd().kt());
+            let (volume, kt) = (b.sim.bx().volume(), b.sim.dpd().kt());
             let p = b.sim.thermo().pressure_tensor().0;
             rec.correlator.add(&[p[3], p[4], p[5]]);
             rec.in_block += 1;

@@ -17,6 +17,7 @@
 use crate::biofilm::{Biofilm, Observables};
 use crate::builder::Built;
 use crate::config::Config;
+use crate::dynamics::Decomposition;
 use crate::kinetics::Event;
 use crate::snapshot::Snapshot;
 use anyhow::{Context, Result, bail};
@@ -83,9 +84,9 @@ impl Trigger {
 }
 
 /// What the operations share: the biofilm, and what happened at this step.
-pub struct RunState {
+pub struct RunState<'c> {
     /// The simulation and its crosslinks.
-    pub bio: Biofilm,
+    pub bio: Biofilm<'c>,
     /// Crosslink events of the current step, each with the start time of its window (τ0; an
     /// event happened at that time plus its offset), cleared before each step.
     pub events: Vec<(f64, Event)>,
@@ -98,9 +99,9 @@ pub struct RunState {
     started: Instant,
 }
 
-impl RunState {
+impl<'c> RunState<'c> {
     /// A fresh state around `bio`.
-    pub fn new(bio: Biofilm) -> Self {
+    pub fn new(bio: Biofilm<'c>) -> Self {
         Self {
             bio,
             events: Vec::new(),
@@ -238,10 +239,10 @@ impl Checkpoint {
         self.operations.get(name).cloned().unwrap_or(serde_json::Value::Null)
     }
 
-    /// The run state it holds, continued for `config`; `built` is the freshly built model of
-    /// `config` (see [`Snapshot::restore`]).
-    pub fn restore(&self, config: &Config, built: Built) -> Result<RunState> {
-        let mut state = RunState::new(self.state.restore(config, built)?);
+    /// The run state it holds, continued for `config` on `decomposition`; `built` is the freshly
+    /// built model of `config` (see [`Snapshot::restore_on`]).
+    pub fn restore<'c>(&self, config: &Config, built: Built, decomposition: Decomposition<'c>) -> Result<RunState<'c>> {
+        let mut state = RunState::new(self.state.restore_on(config, built, decomposition)?);
         state.kinetics_wall_s = self.kinetics_wall_s;
         state.wall_before_s = self.wall_s;
         Ok(state)
@@ -249,16 +250,16 @@ impl Checkpoint {
 }
 
 /// The state and its operations.
-pub struct RunLoop<'a> {
+pub struct RunLoop<'a, 'c> {
     /// The state the operations act on.
-    pub state: RunState,
+    pub state: RunState<'c>,
     operations: Vec<Box<dyn Operation + 'a>>,
     checkpoint: Option<(Trigger, PathBuf)>,
 }
 
-impl<'a> RunLoop<'a> {
+impl<'a, 'c> RunLoop<'a, 'c> {
     /// A loop over `state` with no operations yet.
-    pub fn new(state: RunState) -> Self {
+    pub fn new(state: RunState<'c>) -> Self {
         Self { state, operations: Vec::new(), checkpoint: None }
     }
 
@@ -319,22 +320,24 @@ impl<'a> RunLoop<'a> {
         Ok(())
     }
 
+    /// Writes a checkpoint (collective on ranks: the state is gathered onto every rank, and
+    /// rank 0 writes it).
     fn write_checkpoint(&mut self, path: &Path) -> Result<()> {
+        let state = Snapshot::capture(&mut self.state.bio)?;
+        if !self.state.bio.sim.is_root() {
+            return Ok(());
+        }
         let mut operations = BTreeMap::new();
         for op in &mut self.operations {
             operations.insert(op.name().to_string(), op.save()?);
         }
-        let ck = Checkpoint {
-            state: Snapshot::capture(&mut self.state.bio),
-            kinetics_wall_s: self.state.kinetics_wall_s,
-            wall_s: self.state.wall_s(),
-            operations,
-        };
+        let ck =
+            Checkpoint { state, kinetics_wall_s: self.state.kinetics_wall_s, wall_s: self.state.wall_s(), operations };
         ck.write(path)
     }
 
     /// Gives back the state (e.g. to summarise a finished run).
-    pub fn into_state(self) -> RunState {
+    pub fn into_state(self) -> RunState<'c> {
         self.state
     }
 }

@@ -13,6 +13,7 @@
 use crate::biofilm::{Biofilm, Observables};
 use crate::builder::{self, BuildReport};
 use crate::config::Config;
+use crate::dynamics::{Decomposition, Dynamics};
 use crate::files::{events, timeseries};
 use crate::kinetics::{Channel, EventKind};
 use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, TimeseriesWriter, TrajectoryWriter};
@@ -49,16 +50,21 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 
 /// Writes `dir/version.json`: the program and version that made an output directory; for a run,
 /// also the SIMD paths its kernels chose (with their timings) and the CPU they were chosen on,
-/// under `kernels` and `cpu`.
-pub fn write_version(dir: &Path, kernels: Option<&biofilm_engine::cpu::Kernels>) -> Result<()> {
+/// under `kernels` and `cpu`, and for a run on ranks their number and grid, under `ranks` and
+/// `rank_grid`.
+pub fn write_version(dir: &Path, dynamics: Option<&Dynamics>) -> Result<()> {
     let mut v = serde_json::json!({
         "program": "biofilm",
         "version": env!("CARGO_PKG_VERSION"),
         "commit": env!("BIOFILM_COMMIT"),
     });
-    if let Some(k) = kernels {
-        v["kernels"] = serde_json::to_value(k)?;
+    if let Some(d) = dynamics {
+        v["kernels"] = serde_json::to_value(d.kernels())?;
         v["cpu"] = cpu_model().into();
+        if let Dynamics::Ranks(d) = d {
+            v["ranks"] = d.grid().ranks().into();
+            v["rank_grid"] = serde_json::to_value(d.grid().dims)?;
+        }
     }
     write_atomic(&dir.join("version.json"), &serde_json::to_string_pretty(&v)?)
 }
@@ -261,8 +267,8 @@ pub enum Report<'a> {
 /// Progress callback.
 pub type Progress<'a> = &'a mut dyn FnMut(Report);
 
-/// Runs (or, with `resume`, continues) the run of `config` in `out`. `stop_after` ends the
-/// session after that many steps in total without writing a summary, as a kill would.
+/// Runs (or, with `resume`, continues) the run of `config` in `out`, in this process. `stop_after`
+/// ends the session after that many steps in total without writing a summary, as a kill would.
 ///
 /// The run is the [`RunLoop`] with, in this order, the crosslink updater, the events, trajectory
 /// and time-series writers and the progress reporter, and a checkpoint every
@@ -274,6 +280,27 @@ pub fn run(
     stop_after: Option<u64>,
     progress: Progress,
 ) -> Result<Option<Summary>> {
+    run_on(Decomposition::Whole, config, out, resume, stop_after, progress)
+}
+
+/// [`run`] on `decomposition`. On ranks every rank calls it (collective): each builds the model,
+/// reads the checkpoint of a resumed run (so `out` must be on a file system every rank sees, as
+/// on a cluster) and runs its domain; rank 0 alone writes the files, from the frames, samples and
+/// states gathered onto it, and returns the summary (the other ranks return `None`). The files
+/// are those a run in one process writes, to round-off; a checkpoint written on any number of
+/// ranks resumes on any other, or in one process.
+pub fn run_on(
+    decomposition: Decomposition,
+    config: &Config,
+    out: &Path,
+    resume: bool,
+    stop_after: Option<u64>,
+    progress: Progress,
+) -> Result<Option<Summary>> {
+    let root = match decomposition {
+        Decomposition::Whole => true,
+        Decomposition::Ranks { comm, .. } => comm.rank() == 0,
+    };
     let n_eq = config.steps("run.equilibration", config.run.equilibration)?;
     let n_prod = config.steps("run.production", config.run.production)?;
     let total = n_eq + n_prod;
@@ -290,22 +317,28 @@ pub fn run(
         if out.join("summary.json").exists() || ckpt_path.exists() {
             bail!("{} already holds a run; continue it with --resume or choose another --out", out.display());
         }
-        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        write_atomic(&out.join("config.toml"), &config.documented_toml())?;
+        if root {
+            fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+            write_atomic(&out.join("config.toml"), &config.documented_toml())?;
+        }
         None
     };
     let saved = |name: &str| checkpoint.as_ref().map(|ck| ck.operation(name));
     let state = match &checkpoint {
-        Some(ck) => ck.restore(config, built)?,
-        None => RunState::new(Biofilm::new(config, built)?),
+        Some(ck) => ck.restore(config, built, decomposition)?,
+        None => RunState::new(Biofilm::new_on(config, built, decomposition)?),
     };
     // The kernels of this session (a resumed one times them again, on its own machine).
-    write_version(out, Some(state.bio.sim.kernels()))?;
+    if root {
+        write_version(out, Some(&state.bio.sim))?;
+    }
+    let file = |path: &Path| root.then(|| path.to_path_buf());
+    let [events, trajectory, series] = [file(&events), file(&trajectory), file(&series)];
     let mut run = RunLoop::new(state)
         .with(CrosslinkUpdater::new(config)?)
-        .with(EventsWriter::open(&events, config, saved("events").as_ref())?)
-        .with(TrajectoryWriter::open(&trajectory, config, saved("trajectory").as_ref())?)
-        .with(TimeseriesWriter::open(&series, config, saved("timeseries").as_ref())?);
+        .with(EventsWriter::open(events.as_deref(), config, saved("events").as_ref())?)
+        .with(TrajectoryWriter::open(trajectory.as_deref(), config, saved("trajectory").as_ref())?)
+        .with(TimeseriesWriter::open(series.as_deref(), config, saved("timeseries").as_ref())?);
     if checkpoint.is_none() {
         run.begin()?;
     }
@@ -315,7 +348,7 @@ pub fn run(
     let last = stop_after.map_or(total, |s| s.min(total));
     run.run(last, &mut StepBudget::unlimited())?;
     let state = run.into_state();
-    if last < total {
+    if last < total || !root {
         return Ok(None);
     }
     let summary = summarise(out, config, report, total, state.wall_s(), state.kinetics_wall_s)?;

@@ -7,6 +7,7 @@
 use crate::biofilm::Biofilm;
 use crate::builder::Built;
 use crate::config::Config;
+use crate::dynamics::Decomposition;
 use anyhow::Result;
 use biofilm_engine::SimulationState;
 use serde::{Deserialize, Serialize};
@@ -19,17 +20,28 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
-    /// Captures `bio`. The engine re-sorts and rebuilds its neighbour list first, as a restored
-    /// simulation does, so that the one continued and the one restored take identical steps.
-    pub fn capture(bio: &mut Biofilm) -> Self {
-        Self { simulation: bio.sim.state(), window: bio.window() }
+    /// Captures `bio` (collective on ranks, where every rank gets the whole state). The engine
+    /// re-sorts and rebuilds its neighbour list first, as a restored simulation does, so that
+    /// the one continued and the one restored take identical steps.
+    pub fn capture(bio: &mut Biofilm) -> Result<Self> {
+        Ok(Self { simulation: bio.sim.state()?, window: bio.window() })
     }
 
-    /// Continues the saved simulation of `config` (under the shear protocol it was saved with);
-    /// `built` is the freshly built model of `config` (for its roles and pair force; its
-    /// particles are not used).
-    pub fn restore(&self, config: &Config, built: Built) -> Result<Biofilm> {
-        Ok(Biofilm::restore(config, built, self.simulation.clone(), self.window)?)
+    /// Continues the saved simulation of `config` in this process (under the shear protocol it
+    /// was saved with); `built` is the freshly built model of `config` (for its roles and pair
+    /// force; its particles are not used).
+    pub fn restore(&self, config: &Config, built: Built) -> Result<Biofilm<'static>> {
+        self.restore_on(config, built, Decomposition::Whole)
+    }
+
+    /// The same on `decomposition`: any number of ranks, whatever the number that captured it.
+    pub fn restore_on<'c>(
+        &self,
+        config: &Config,
+        built: Built,
+        decomposition: Decomposition<'c>,
+    ) -> Result<Biofilm<'c>> {
+        Ok(Biofilm::restore(config, built, self.simulation.clone(), self.window, decomposition)?)
     }
 
     /// The step at which the snapshot was taken.

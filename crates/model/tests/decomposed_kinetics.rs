@@ -10,10 +10,11 @@
 
 mod common;
 
-use biofilm_engine::domain::{Comm, Decomposed, ThreadComm};
+use biofilm_engine::domain::{Comm, ThreadComm};
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
 use biofilm_model::config::Config;
+use biofilm_model::dynamics::{Decomposition, Dynamics};
 use biofilm_model::kinetics::Event;
 
 /// [`common::small`] with many events: ν = 100 per τ0 every τ_G = 0.25, on one thread per rank.
@@ -35,17 +36,16 @@ fn the_kinetics_draws_the_one_process_events_on_a_decomposed_run() {
         reference.push(one.update_crosslinks());
     }
     let mut out = ThreadComm::run(3, |comm: &dyn Comm| {
-        // Every rank builds the same biofilm (the builder is deterministic) and cuts its system.
-        let mut bio = Biofilm::new(&c, builder::build(&c).unwrap()).unwrap();
-        let sim = &bio.sim;
-        let mut d =
-            Decomposed::new(comm, &sim.system, sim.dpd().clone(), sim.settings().clone(), None, sim.step()).unwrap();
+        // Every rank builds the same biofilm (the builder is deterministic) and takes its domain.
+        let decomposition = Decomposition::Ranks { comm, grid: None };
+        let mut bio = Biofilm::new_on(&c, builder::build(&c).unwrap(), decomposition).unwrap();
         let mut windows = Vec::new();
         for _ in 0..10 {
-            d.run(25).unwrap();
-            windows.push(bio.update_crosslinks_decomposed(&mut d));
+            bio.sim.run(25).unwrap();
+            windows.push(bio.update_crosslinks());
         }
-        (windows, d.gather(), d.grid().dims)
+        let Dynamics::Ranks(d) = &bio.sim else { panic!("not on ranks") };
+        (windows, bio.sim.system().into_owned().particles, d.grid().dims)
     });
     let (windows, p, dims) = out.swap_remove(0);
     assert_eq!(dims, [1, 1, 3]);
@@ -60,8 +60,8 @@ fn the_kinetics_draws_the_one_process_events_on_a_decomposed_run() {
             assert!((x.offset - y.offset).abs() < 1e-9, "window {w}: {x:?} against {y:?}");
         }
     }
-    let q = &one.sim.system.particles;
-    let bx = &one.sim.system.bx;
+    let q = &one.sim.system().particles;
+    let bx = &one.sim.system().bx;
     let mut worst = 0.0f64;
     for t in 0..q.len() as u32 {
         let (i, j) = (p.index_of(t), q.index_of(t));

@@ -62,11 +62,11 @@ fn measure(integrator: Integrator, dt: f64, substeps: u32, time: f64) -> Row {
             m_pp.push(pp.iter().sum::<f64>() / pp.len() as f64);
             s_pp.push(pp.iter().map(|l| (l - l0).powi(2)).sum::<f64>() / pp.len() as f64);
         }
-        let p = &bio.sim.system.particles;
-        let bx = &bio.sim.system.bx;
+        let p = &bio.sim.system().particles;
+        let bx = &bio.sim.system().bx;
         let bb: Vec<f64> = bio
             .sim
-            .system
+            .system()
             .bonds
             .list()
             .iter()

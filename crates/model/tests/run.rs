@@ -70,7 +70,7 @@ fn trajectory(threads: usize, integrator: Integrator) -> Vec<u64> {
         bio.sim.run(50).unwrap();
         bio.update_crosslinks();
     }
-    let p = &bio.sim.system.particles;
+    let p = &bio.sim.system().particles;
     let mut out = vec![0u64; 6 * p.len()];
     for i in 0..p.len() {
         for k in 0..3 {

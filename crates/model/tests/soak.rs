@@ -51,7 +51,7 @@ impl Operation for Invariants<'_> {
     fn act(&mut self, state: &mut RunState) -> Result<()> {
         let k = state.step();
         let bio = &state.bio;
-        let sys = &bio.sim.system;
+        let sys = &bio.sim.system();
         let p = &sys.particles;
         if let Some(i) = (0..p.len()).find(|&i| p.pos[i].iter().chain(&p.vel[i]).any(|x| !x.is_finite())) {
             bail!("step {k}: particle {} has position {:?}, velocity {:?}", p.tag[i], p.pos[i], p.vel[i]);
@@ -107,7 +107,7 @@ fn soak(steps: u64) -> (Vec<f64>, f64, usize) {
     let beads = built.report.n_beads;
     let backbone = config.polymers.chains * (config.polymers.length - 1);
     let bio = Biofilm::new(&config, built).unwrap();
-    let m0 = total_momentum(&bio.sim.system).iter().map(|x| x * x).sum::<f64>().sqrt();
+    let m0 = total_momentum(&bio.sim.system()).iter().map(|x| x * x).sum::<f64>().sqrt();
     let mut record = Record::default();
     let invariants = Invariants {
         trigger: CrosslinkUpdater::schedule(&config).unwrap(),

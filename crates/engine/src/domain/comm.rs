@@ -151,6 +151,12 @@ mod mpi_comm {
             Ok(Self { world: universe.world(), _universe: universe })
         }
 
+        /// Ends every rank of the world with exit code `code` (after an error on this one, which
+        /// the others would otherwise wait on for ever).
+        pub fn abort(&self, code: i32) -> ! {
+            self.world.abort(code)
+        }
+
         /// Whether this process was started by an MPI launcher (`mpirun`, `srun`), from the
         /// environment the launchers set.
         pub fn launched() -> bool {

@@ -196,10 +196,7 @@ impl<'c> Decomposed<'c> {
             self.particles.vel[i] = gathered.vel[j];
         }
         self.resort()?;
-        let mut system = System::new(self.global, self.types.clone())?;
-        system.particles = gathered;
-        system.bonds = self.bonds.clone();
-        system.bodies = self.bodies.clone();
+        let system = self.whole(gathered)?;
         Ok(SimulationState {
             system: system.state(),
             step: self.step,
@@ -207,6 +204,22 @@ impl<'c> Decomposed<'c> {
             shear: self.settings.shear,
             bond_substeps: 1,
         })
+    }
+
+    /// The whole system as one process would hold it, on every rank (collective): the
+    /// particles by tag ([`Self::gather`]), every bond and body, in the global box. What a
+    /// trajectory frame or an analysis of the whole system reads.
+    pub fn system(&self) -> System {
+        self.whole(self.gather()).expect("the box and types of a running system are valid")
+    }
+
+    /// The system of the gathered `particles`, with every bond and body.
+    fn whole(&self, particles: Particles) -> Result<System, EngineError> {
+        let mut system = System::new(self.global, self.types.clone())?;
+        system.particles = particles;
+        system.bonds = self.bonds.clone();
+        system.bodies = self.bodies.clone();
+        Ok(system)
     }
 
     /// A rebuild that re-sorts storage, keeping the forces.
@@ -398,6 +411,29 @@ impl<'c> Decomposed<'c> {
         out
     }
 
+    /// The unwrapped positions (position plus image counts times the box) of the particles
+    /// `tags`, in their order, the same on every rank (collective): each sent by its owner.
+    /// Cheaper than [`Self::gather`] when only a part of the system is wanted (the chains).
+    pub fn unwrapped_positions(&self, tags: &[u32]) -> Vec<[f64; 3]> {
+        let mut mine = Vec::new();
+        for (k, &t) in tags.iter().enumerate() {
+            if let Some(i) = self.particles.find(t)
+                && i < self.n_owned
+            {
+                let (r, img, _) = self.global_position(i);
+                mine.push(k as f64);
+                mine.extend(self.global.unwrap(r, img));
+            }
+        }
+        let mut out = vec![[f64::NAN; 3]; tags.len()];
+        for part in self.comm.all_gather(&mine) {
+            for r in part.chunks_exact(4) {
+                out[r[0] as usize] = [r[1], r[2], r[3]];
+            }
+        }
+        out
+    }
+
     /// The minimum-image distance between storage indices `i` and `j`.
     fn distance(&self, i: usize, j: usize) -> f64 {
         let p = &self.particles;
@@ -423,6 +459,37 @@ impl<'c> Decomposed<'c> {
     /// The step reached.
     pub fn step(&self) -> u64 {
         self.step
+    }
+
+    /// The time reached (τ0).
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.settings.dt
+    }
+
+    /// Strain γ and strain rate γ̇ of the shear protocol at the current step.
+    pub fn strain(&self) -> (f64, f64) {
+        self.settings.shear.at(self.time())
+    }
+
+    /// The whole system's periodic box.
+    pub fn global_box(&self) -> &PeriodicBox {
+        &self.global
+    }
+
+    /// The pair force.
+    pub fn dpd(&self) -> &DpdForce {
+        &self.dpd
+    }
+
+    /// This rank's index in the communicator (rank 0 writes a run's files).
+    pub fn rank(&self) -> usize {
+        self.comm.rank()
+    }
+
+    /// The communicator the ranks share (for the caller's own collective operations, in the
+    /// same order on every rank).
+    pub fn comm(&self) -> &'c dyn Comm {
+        self.comm
     }
 
     /// Neighbour-list rebuilds so far.

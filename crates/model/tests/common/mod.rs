@@ -34,7 +34,7 @@ pub fn fresh(name: &str) -> PathBuf {
 
 /// Checks every crosslink invariant of `MODEL.md` right after an update.
 pub fn check_invariants(bio: &Biofilm) -> Result<(), String> {
-    let sys = &bio.sim.system;
+    let sys = &bio.sim.system();
     let roles = bio.roles();
     let mut held = vec![0u32; sys.particles.len()];
     let (mut n_pp, mut n_pb) = (0, 0);
@@ -86,7 +86,7 @@ pub fn check_invariants(bio: &Biofilm) -> Result<(), String> {
 /// Current axis (long, smallest-inertia principal axis) of each bacterium.
 fn axes(bio: &Biofilm) -> Vec<([f64; 3], [f64; 3])> {
     bio.sim
-        .system
+        .system()
         .bodies
         .iter()
         .map(|b| {
@@ -102,7 +102,7 @@ fn axes(bio: &Biofilm) -> Vec<([f64; 3], [f64; 3])> {
 pub fn beads_inside_the_bacteria(bio: &Biofilm) -> (Vec<(u32, u16, f64)>, usize) {
     let b = &bio.config.bacteria;
     let (rad, h) = (b.radius, 0.5 * b.length);
-    let sys = &bio.sim.system;
+    let sys = &bio.sim.system();
     let p = &sys.particles;
     let (mut inside, mut checked) = (Vec::new(), 0);
     for (com, u) in axes(bio) {
