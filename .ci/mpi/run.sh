@@ -48,4 +48,30 @@ for r in two moved; do
         || { echo "biofilm run under mpirun ($r): crosslink events differ from one process"; exit 1; }
     [ -f "$runs/$r/summary.json" ] || { echo "biofilm run under mpirun ($r) wrote no summary"; exit 1; }
 done
+# One sweep replica under mpirun (what `biofilm sweep --emit-slurm --tasks-per-point N` starts
+# with srun) gives the replica a one-process sweep gives.
+cat > "$runs/spec.toml" <<'SPEC'
+[sweep]
+replicas = 2
+seed = 3
+threads_per_run = 1
+[set]
+"box.length" = 12.0
+"bacteria.count" = 2
+"polymers.chains" = 8
+"polymers.length" = 20
+"run.equilibration" = 1.0
+"run.production" = 3.0
+"run.thermo_every" = 0.1
+"crosslinks.tau_g" = 0.5
+[grid]
+"bacteria.sticky_fraction" = [0.1, 0.6]
+SPEC
+"$bin" sweep "$runs/spec.toml" --out "$runs/sweep-ranks" --emit-slurm --tasks-per-point 2 > /dev/null
+mpirun --oversubscribe -np 2 "$bin" sweep "$runs/spec.toml" --out "$runs/sweep-ranks" --point 1 --replica 1 --quiet
+"$bin" sweep "$runs/spec.toml" --out "$runs/sweep-one" --point 1 --quiet --jobs 1 > /dev/null
+cmp <(cut -d, -f1,8,9 "$runs/sweep-one/runs/p0001-r01/timeseries.csv") \
+    <(cut -d, -f1,8,9 "$runs/sweep-ranks/runs/p0001-r01/timeseries.csv") \
+    || { echo "a sweep replica under mpirun differs from the one-process sweep's"; exit 1; }
+grep -q '"ranks": 2' "$runs/sweep-ranks/runs/p0001-r01/version.json" || { echo "the replica did not run on 2 ranks"; exit 1; }
 echo "MPI checks passed"

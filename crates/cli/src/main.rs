@@ -92,17 +92,28 @@ fn main() -> ExitCode {
     }
 }
 
-/// The number of processes an MPI launcher (`mpirun`, `mpiexec`, `srun`) started together with
-/// this one, from the environment it sets, if any.
+/// The number of processes a launcher (`mpirun`, `mpiexec`, `srun`) started together with this
+/// one, from the environment it sets, if any (`srun` sets its step's task count whether or not
+/// it told MPI about them).
 fn launched_ranks() -> Option<usize> {
-    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"].iter().find_map(|v| std::env::var(v).ok()?.trim().parse().ok())
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "SLURM_STEP_NUM_TASKS"]
+        .iter()
+        .filter_map(|v| std::env::var(v).ok()?.trim().parse().ok())
+        .max()
 }
 
 /// Refuses to run `command` as one of several processes of an MPI launch where each would run
-/// the whole job on its own (and write the same files): only `bench` and `run`, in a build with
-/// the `mpi` feature, run across ranks.
-fn check_launch(command: &Command) -> anyhow::Result<()> {
+/// the whole job on its own (and write the same files): only `bench`, `run` and one sweep
+/// replica, in a build with the `mpi` feature, run across ranks.
+fn check_launch(command: &Command, comm: Option<&dyn Comm>) -> anyhow::Result<()> {
     let Some(ranks) = launched_ranks().filter(|&n| n > 1) else { return Ok(()) };
+    let world = comm.map_or(1, |c| c.size());
+    if cfg!(feature = "mpi") && world != ranks {
+        anyhow::bail!(
+            "started as one of {ranks} processes, but MPI sees {world}: each would run the whole job alone; \
+             under Slurm start with `srun --mpi=pmix` (or the MPI plugin of the site), or use mpirun"
+        );
+    }
     if !cfg!(feature = "mpi") {
         anyhow::bail!(
             "started as one of {ranks} MPI processes, but this biofilm was built without MPI: each process \
@@ -110,23 +121,29 @@ fn check_launch(command: &Command) -> anyhow::Result<()> {
              (for `run` and `bench`), or run without mpirun and use threads"
         );
     }
-    if !matches!(command, Command::Bench(_) | Command::Run(_)) {
+    let on_ranks = match command {
+        Command::Bench(_) | Command::Run(_) => true,
+        Command::Sweep(args) => args.runs_one_replica(),
+        _ => false,
+    };
+    if !on_ranks {
         anyhow::bail!(
-            "started as one of {ranks} MPI processes: only `biofilm run` and `biofilm bench` run across MPI \
-             ranks; run this command without mpirun (it uses threads: run.threads), or give each sweep \
-             point its own `mpirun biofilm run` (`biofilm sweep --emit-slurm --tasks-per-point N`)"
+            "started as one of {ranks} MPI processes: only `biofilm run`, `biofilm bench` and one sweep \
+             replica (`biofilm sweep --point K --replica R`) run across MPI ranks; run this command without \
+             mpirun (it uses threads: run.threads), or let `biofilm sweep --emit-slurm --tasks-per-point N` \
+             start each replica on its ranks"
         );
     }
     Ok(())
 }
 
 fn dispatch(command: Command, comm: Option<&dyn Comm>) -> anyhow::Result<()> {
-    check_launch(&command)?;
+    check_launch(&command, comm)?;
     match command {
         Command::Bench(args) => bench::run(&args, comm),
         Command::Run(args) => run::run(&args, comm),
         Command::Config(args) => run::config(&args),
-        Command::Sweep(args) => sweep::run(&args),
+        Command::Sweep(args) => sweep::run(&args, comm),
         Command::CheckKinetics(args) => check_kinetics::run(&args),
         Command::Fit(args) => fit::run(&args),
         Command::Analyze(args) => analyze::run(&args),

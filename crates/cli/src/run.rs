@@ -67,6 +67,13 @@ pub struct RunArgs {
     /// grid with the fewest ghosts).
     #[arg(long, value_name = "PXxPYxPZ")]
     ranks_grid: Option<String>,
+    /// Write OUT/config.toml and OUT/run.slurm, a SLURM job that runs (and, submitted again,
+    /// continues) this run on --tasks MPI ranks of run.threads threads, and exit.
+    #[arg(long, conflicts_with_all = ["resume", "stop_after"])]
+    emit_slurm: bool,
+    /// With --emit-slurm: MPI ranks (SLURM tasks) for the run.
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "emit_slurm")]
+    tasks: usize,
 }
 
 /// Prints the documented configuration.
@@ -109,6 +116,17 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             (config, args.out.clone(), false)
         }
     };
+    if args.emit_slurm {
+        if args.tasks == 0 {
+            bail!("--tasks 0: allowed: 1 (one process) or more (MPI ranks)");
+        }
+        fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let out = fs::canonicalize(&out)?;
+        let exe = std::env::current_exe().context("locating the biofilm binary")?;
+        let script = runner::prepare_slurm_run(&config, &out, &exe.display().to_string(), args.tasks)?;
+        println!("wrote {}; submit it with sbatch", script.display());
+        return Ok(());
+    }
     if !args.no_memory_check {
         biofilm_model::memory::check(&config, 1)?;
     }

@@ -1,6 +1,8 @@
 //! `biofilm sweep`: the thin command-line layer over [`biofilm_model::sweep`].
 
 use anyhow::{Context, Result, bail};
+use biofilm_engine::domain::Comm;
+use biofilm_model::dynamics::Decomposition;
 use biofilm_model::sweep::{self, RunOptions, Sweep, SweepEvent};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -25,6 +27,15 @@ pub struct SweepArgs {
     /// Run only this grid point's replicas (one SLURM array task); no tables are written.
     #[arg(long, value_name = "K")]
     point: Option<usize>,
+    /// With --point: only this replica of the point, in this process or, under `mpirun`/`srun`
+    /// (a build with `--features mpi`), cut over the MPI ranks; the sweep directory must be
+    /// prepared (by --emit-slurm, or an earlier sweep).
+    #[arg(long, value_name = "R", requires = "point")]
+    replica: Option<usize>,
+    /// With --emit-slurm: run each replica on this many MPI ranks (of sweep.threads_per_run
+    /// threads each) instead of one process.
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "emit_slurm")]
+    tasks_per_point: usize,
     /// Runs at once (default: cores / sweep.threads_per_run).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
@@ -58,8 +69,16 @@ fn load(spec: Option<&Path>, dir: &Path) -> Result<Sweep> {
     }
 }
 
-/// Runs, continues, collects or exports a sweep.
-pub fn run(args: &SweepArgs) -> Result<()> {
+impl SweepArgs {
+    /// Whether the command runs one replica, which may be cut over MPI ranks.
+    pub fn runs_one_replica(&self) -> bool {
+        self.replica.is_some()
+    }
+}
+
+/// Runs, continues, collects or exports a sweep; one replica (`--replica`) runs on the MPI ranks
+/// `comm` it was launched on, if more than one.
+pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
     if let Some(dir) = &args.collect {
         let s = load(None, dir)?;
         let n = sweep::collect(&s, dir)?;
@@ -86,8 +105,26 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         let exe = std::env::current_exe().context("locating the biofilm binary")?;
         let out = std::fs::canonicalize(&args.out)?;
         let path = out.join("sweep.slurm");
-        biofilm_model::runner::write_atomic(&path, &sweep::slurm_script(&s, &out, &exe.display().to_string()))?;
+        if args.tasks_per_point == 0 {
+            bail!("--tasks-per-point 0: allowed: 1 (one process per replica) or more (MPI ranks per replica)");
+        }
+        let script = sweep::slurm_script(&s, &out, &exe.display().to_string(), args.tasks_per_point);
+        biofilm_model::runner::write_atomic(&path, &script)?;
         println!("wrote {} ({} array tasks); submit it with sbatch", path.display(), s.n_points());
+        return Ok(());
+    }
+    if let (Some(point), Some(replica)) = (args.point, args.replica) {
+        let decomposition = match comm.filter(|c| c.size() > 1) {
+            None => Decomposition::Whole,
+            Some(comm) => Decomposition::Ranks { comm, grid: None },
+        };
+        let finished = sweep::run_replica_on(&s, &args.out, point, replica, decomposition)?;
+        if finished {
+            println!(
+                "point {point} replica {replica} done; gather with `biofilm sweep --collect {}`",
+                args.out.display()
+            );
+        }
         return Ok(());
     }
     let opts = RunOptions {

@@ -356,6 +356,53 @@ pub fn run_on(
     Ok(Some(summary))
 }
 
+/// A SLURM batch script for the run of `config` in `out` as one job: on `tasks` MPI ranks (a
+/// build with `--features mpi`; one task runs in one process) of `run.threads` threads each. A job
+/// cut short (a time limit, a failure) continues from the last checkpoint when submitted again,
+/// and one submitted after the run finished does nothing. The script reads `out/config.toml`,
+/// which [`prepare_slurm_run`] writes.
+pub fn slurm_script(config: &Config, out: &Path, exe: &str, tasks: usize) -> String {
+    let dir = out.display();
+    let threads = config.run.threads.max(1);
+    let launch = if tasks > 1 { format!("srun --mpi=pmix -n {tasks} ") } else { String::new() };
+    format!(
+        "#!/bin/bash\n\
+         # biofilm run in {dir}: {tasks} MPI rank(s) × {threads} thread(s). Submit with `sbatch {dir}/run.slurm`,\n\
+         # and again after a time limit or a failure: it continues from the last checkpoint (every\n\
+         # run.checkpoint_every = {every} τ0). `--mpi=pmix` lets Open MPI (and MPICH) see srun's tasks;\n\
+         # where MPI programs start with mpirun inside a job, write `mpirun -np {tasks}` for the srun.\n\
+         #SBATCH --job-name=biofilm-run\n\
+         #SBATCH --ntasks={tasks}\n\
+         #SBATCH --cpus-per-task={threads}\n\
+         #SBATCH --output={dir}/slurm-%j.out\n\
+         set -euo pipefail\n\
+         if [ -f {dir}/summary.json ]; then echo \"{dir}: the run has finished\"; exit 0; fi\n\
+         if [ -f {dir}/checkpoint.json ]; then\n\
+         \x20   {launch}{exe} run --resume {dir} --quiet\n\
+         else\n\
+         \x20   {launch}{exe} run {dir}/config.toml --out {dir} --quiet\n\
+         fi\n",
+        every = config.run.checkpoint_every,
+    )
+}
+
+/// Writes `out/config.toml` (documented) and `out/run.slurm` ([`slurm_script`]) for the run of
+/// `config`, refusing a directory that holds another configuration's run. Returns the script's
+/// path.
+pub fn prepare_slurm_run(config: &Config, out: &Path, exe: &str, tasks: usize) -> Result<std::path::PathBuf> {
+    let path = out.join("config.toml");
+    if let Ok(text) = fs::read_to_string(&path)
+        && Config::from_toml(&text).ok().as_ref() != Some(config)
+    {
+        bail!("{} holds the run of another configuration; choose another --out", out.display());
+    }
+    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_atomic(&path, &config.documented_toml())?;
+    let script = out.join("run.slurm");
+    write_atomic(&script, &slurm_script(config, out, exe, tasks))?;
+    Ok(script)
+}
+
 /// Plateau values and the steady-state test from the files of a finished run.
 fn summarise(
     out: &Path,

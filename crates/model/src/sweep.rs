@@ -698,24 +698,81 @@ pub fn replica_mean(v: &[(f64, f64)]) -> (f64, f64) {
     (c.mean, c.stderr.max(c.within_run_stderr))
 }
 
-/// A SLURM job-array script for the sweep in `out`: task K runs point K's replicas side by side.
-pub fn slurm_script(sweep: &Sweep, out: &Path, exe: &str) -> String {
+/// A SLURM job-array script for the sweep in `out`: task K runs point K's replicas side by side,
+/// each on `sweep.threads_per_run` threads, or, with `tasks_per_point` > 1, each cut over that
+/// many MPI ranks (`srun -n` per replica; a build with `--features mpi`). Array tasks that are
+/// cut short (a time limit, a failure) continue from their checkpoints when submitted again.
+pub fn slurm_script(sweep: &Sweep, out: &Path, exe: &str, tasks_per_point: usize) -> String {
     let dir = out.display();
-    let cpus = sweep.replicas * sweep.threads_per_run;
-    format!(
+    let (points, reps, threads) = (sweep.n_points(), sweep.replicas, sweep.threads_per_run);
+    let head = format!(
         "#!/bin/bash\n\
-         # biofilm sweep: {points} points × {reps} replicas. Submit with `sbatch {dir}/sweep.slurm`;\n\
-         # when every task has finished, gather the tables with `{exe} sweep --collect {dir}`.\n\
+         # biofilm sweep: {points} points × {reps} replicas. Submit with `sbatch {dir}/sweep.slurm`\n\
+         # (again, to continue what a time limit cut short); when every task has finished, gather the\n\
+         # tables with `{exe} sweep --collect {dir}`.\n\
          #SBATCH --job-name=biofilm-sweep\n\
          #SBATCH --array=0-{last}\n\
-         #SBATCH --cpus-per-task={cpus}\n\
-         #SBATCH --output={dir}/slurm-%A_%a.out\n\
-         set -euo pipefail\n\
-         {exe} sweep {dir}/sweep.toml --out {dir} --point \"$SLURM_ARRAY_TASK_ID\" --jobs {reps} --quiet\n",
-        points = sweep.n_points(),
-        reps = sweep.replicas,
-        last = sweep.n_points() - 1,
+         #SBATCH --output={dir}/slurm-%A_%a.out\n",
+        last = points - 1,
+    );
+    if tasks_per_point <= 1 {
+        return format!(
+            "{head}#SBATCH --cpus-per-task={cpus}\n\
+             set -euo pipefail\n\
+             {exe} sweep {dir}/sweep.toml --out {dir} --point \"$SLURM_ARRAY_TASK_ID\" --jobs {reps} --quiet\n",
+            cpus = reps * threads,
+        );
+    }
+    format!(
+        "{head}# Each replica runs on {tasks_per_point} MPI ranks of {threads} thread(s): {ntasks} tasks per array task.\n\
+         # `--mpi=pmix` lets Open MPI (and MPICH) see srun's tasks; `--exact` (Slurm 21.08; before it,\n\
+         # `--exclusive`) keeps the replicas' steps on their own cores. Where MPI programs start with\n\
+         # mpirun inside a job, write `mpirun -np {tasks_per_point}` for the srun.\n\
+         #SBATCH --ntasks={ntasks}\n\
+         #SBATCH --cpus-per-task={threads}\n\
+         set -uo pipefail\n\
+         pids=()\n\
+         for replica in $(seq 0 {last_rep}); do\n\
+         \x20   srun --mpi=pmix --exact -n {tasks_per_point} -c {threads} {exe} sweep {dir}/sweep.toml --out {dir} \\\n\
+         \x20       --point \"$SLURM_ARRAY_TASK_ID\" --replica \"$replica\" --quiet &\n\
+         \x20   pids+=($!)\n\
+         done\n\
+         status=0\n\
+         for pid in \"${{pids[@]}}\"; do wait \"$pid\" || status=1; done\n\
+         exit $status\n",
+        ntasks = reps * tasks_per_point,
+        last_rep = reps - 1,
     )
+}
+
+/// Runs (or resumes) replica `replica` of point `point` of the sweep prepared in `out` on
+/// `decomposition` (collective on ranks: every rank calls it; rank 0 writes). The directory
+/// must already hold this sweep (`biofilm sweep --emit-slurm` prepares it), since ranks must not
+/// race to write it. True when the run finished (or had finished before).
+pub fn run_replica_on(
+    sweep: &Sweep,
+    out: &Path,
+    point: usize,
+    replica: usize,
+    decomposition: crate::dynamics::Decomposition,
+) -> Result<bool> {
+    if !out.join("sweep.toml").exists() {
+        bail!(
+            "{} holds no sweep: prepare it first (`biofilm sweep --emit-slurm`, or a run without --replica)",
+            out.display()
+        );
+    }
+    prepare(sweep, out)?;
+    if replica >= sweep.replicas {
+        bail!("--replica {replica}: allowed: 0 to {} (the sweep has {} replicas)", sweep.replicas - 1, sweep.replicas);
+    }
+    let job = sweep.jobs(out, Some(point))?.swap_remove(replica);
+    if job.dir.join("summary.json").exists() {
+        return Ok(true);
+    }
+    let resume = job.dir.join("checkpoint.json").exists();
+    let summary = runner::run_on(decomposition, &job.config, &job.dir, resume, None, &mut |_| {})?;
+    Ok(summary.is_some())
 }
 
 #[cfg(test)]
