@@ -40,6 +40,12 @@ runs=$(mktemp -d)
 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/two" --quiet > /dev/null
 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/moved" --quiet --stop-after 270
 mpirun --oversubscribe -np 3 "$bin" run --resume "$runs/moved" --quiet --ranks-grid 1x1x3 > /dev/null
+# For a fixed grid, the thread count per rank changes no bit of the output.
+sed 's/^threads = 1/threads = 2/' .ci/mpi/small-biofilm.toml > "$runs/threads2.toml"
+mpirun --oversubscribe -np 2 "$bin" run "$runs/threads2.toml" --out "$runs/two-threads2" --quiet > /dev/null
+for f in timeseries.csv events.csv trajectory.gsd; do
+    cmp "$runs/two/$f" "$runs/two-threads2/$f" || { echo "2 ranks: $f differs between 1 and 2 threads per rank"; exit 1; }
+done
 grep -q '"ranks": 3' "$runs/moved/version.json" || { echo "the resumed run did not run on 3 ranks"; exit 1; }
 for r in two moved; do
     cmp <(cut -d, -f1,8,9,13 "$runs/one/timeseries.csv") <(cut -d, -f1,8,9,13 "$runs/$r/timeseries.csv") \
