@@ -34,16 +34,8 @@ pub enum Dynamics<'c> {
 }
 
 impl<'c> Dynamics<'c> {
-    /// The one-process simulation, if that is what runs (analyses that read the whole system
-    /// in place: the rheology, the tests).
-    pub fn one(&self) -> Option<&Simulation> {
-        match self {
-            Self::One(s) => Some(s),
-            Self::Ranks(_) => None,
-        }
-    }
-
-    /// The same, to change.
+    /// The one-process simulation, if that is what runs, to change (what only one process
+    /// does: a shear protocol started mid-run).
     pub fn one_mut(&mut self) -> Option<&mut Simulation> {
         match self {
             Self::One(s) => Some(s),
@@ -56,14 +48,6 @@ impl<'c> Dynamics<'c> {
         match self {
             Self::One(_) => true,
             Self::Ranks(d) => d.rank() == 0,
-        }
-    }
-
-    /// The communicator, on ranks.
-    pub fn comm(&self) -> Option<&'c dyn Comm> {
-        match self {
-            Self::One(_) => None,
-            Self::Ranks(d) => Some(d.comm()),
         }
     }
 
