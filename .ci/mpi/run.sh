@@ -54,6 +54,12 @@ for r in two moved; do
         || { echo "biofilm run under mpirun ($r): crosslink events differ from one process"; exit 1; }
     [ -f "$runs/$r/summary.json" ] || { echo "biofilm run under mpirun ($r) wrote no summary"; exit 1; }
 done
+# An error on the ranks (here: the directory already holds a run) ends every rank with a message
+# instead of leaving them waiting on each other.
+if err=$(timeout 120 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/two" --quiet 2>&1); then
+    echo "biofilm run under mpirun over a finished run did not fail"; exit 1
+fi
+echo "$err" | grep -q "already holds a run" || { echo "no error message from the ranks: $err"; exit 1; }
 # One sweep replica under mpirun (what `biofilm sweep --emit-slurm --tasks-per-point N` starts
 # with srun) gives the replica a one-process sweep gives.
 cat > "$runs/spec.toml" <<'SPEC'
