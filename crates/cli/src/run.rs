@@ -54,6 +54,10 @@ pub struct RunArgs {
     /// Continue the run in this directory from its last checkpoint (uses its config.toml).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out", "box_length"])]
     resume: Option<PathBuf>,
+    /// With --resume: continue to this production (τ0), longer than the run's own: a finished
+    /// run goes on from its last step (the directory's config.toml is rewritten with it).
+    #[arg(long, value_name = "T", requires = "resume")]
+    production: Option<f64>,
     /// Stop after this many steps in total, as if killed (for testing resume).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
@@ -106,7 +110,14 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             if !dir.join("checkpoint.json").exists() {
                 bail!("{} has no checkpoint.json to resume from", dir.display());
             }
-            (read_config(&dir.join("config.toml"))?, dir.clone(), true)
+            let config = read_config(&dir.join("config.toml"))?;
+            let config = match args.production {
+                // Every rank checks; rank 0 (or the one process) rewrites the directory.
+                Some(t) if root => runner::extend(&config, dir, t)?,
+                Some(t) => Config { run: biofilm_model::config::Run { production: t, ..config.run }, ..config },
+                None => config,
+            };
+            (config, dir.clone(), true)
         }
         None => {
             let config = match &args.config {

@@ -25,6 +25,16 @@ pub enum Decomposition<'c> {
     },
 }
 
+impl Decomposition<'_> {
+    /// Whether this process writes a run's files: the one process, or rank 0.
+    pub fn is_root(&self) -> bool {
+        match self {
+            Self::Whole => true,
+            Self::Ranks { comm, .. } => comm.rank() == 0,
+        }
+    }
+}
+
 /// The dynamics of a biofilm: one process's simulation, or this rank's part of a decomposed one.
 pub enum Dynamics<'c> {
     /// The whole system in this process.

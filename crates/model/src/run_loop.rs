@@ -320,6 +320,15 @@ impl<'a, 'c> RunLoop<'a, 'c> {
         Ok(())
     }
 
+    /// Writes a checkpoint now, to the path of [`Self::checkpoint_to`] (none without one;
+    /// collective on ranks): the end of a run, from which a longer one can continue.
+    pub fn checkpoint(&mut self) -> Result<()> {
+        match self.checkpoint.as_ref().map(|(_, path)| path.clone()) {
+            Some(path) => self.write_checkpoint(&path),
+            None => Ok(()),
+        }
+    }
+
     /// Writes a checkpoint (collective on ranks: the state is gathered onto every rank, and
     /// rank 0 writes it).
     fn write_checkpoint(&mut self, path: &Path) -> Result<()> {

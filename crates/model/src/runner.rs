@@ -9,6 +9,11 @@
 //! writes the same bytes as one that was never killed. Before each checkpoint the engine
 //! re-sorts and rebuilds its neighbour list, which makes its future depend on the saved state
 //! alone.
+//!
+//! A finished run ends with a checkpoint of its last step, so a longer production continues it
+//! ([`extend`]; `biofilm run --resume DIR --production T`, or a sweep whose `run.production`
+//! grew). When the old end is a multiple of `run.checkpoint_every` (a step at which the longer
+//! run checkpoints too), the continued run writes the bytes the longer run writes.
 
 use crate::biofilm::{Biofilm, Observables};
 use crate::builder::{self, BuildReport};
@@ -297,10 +302,7 @@ pub fn run_on(
     stop_after: Option<u64>,
     progress: Progress,
 ) -> Result<Option<Summary>> {
-    let root = match decomposition {
-        Decomposition::Whole => true,
-        Decomposition::Ranks { comm, .. } => comm.rank() == 0,
-    };
+    let root = decomposition.is_root();
     let n_eq = config.steps("run.equilibration", config.run.equilibration)?;
     let n_prod = config.steps("run.production", config.run.production)?;
     let total = n_eq + n_prod;
@@ -347,6 +349,10 @@ pub fn run_on(
         .checkpoint_to(ckpt_path, Trigger::periodic(ckpt_every).from(1).until(total.saturating_sub(1)));
     let last = stop_after.map_or(total, |s| s.min(total));
     run.run(last, &mut StepBudget::unlimited())?;
+    if last == total {
+        // The end's state, from which a longer production continues (`run --resume --production`).
+        run.checkpoint()?;
+    }
     let state = run.into_state();
     if last < total || !root {
         return Ok(None);
@@ -401,6 +407,42 @@ pub fn prepare_slurm_run(config: &Config, out: &Path, exe: &str, tasks: usize) -
     let script = out.join("run.slurm");
     write_atomic(&script, &slurm_script(config, out, exe, tasks))?;
     Ok(script)
+}
+
+/// Prepares the run in `out` (of `config`, as its `config.toml` holds it) to continue to a
+/// production of `production` τ0: checks that it is no shorter than the run has reached, writes
+/// the lengthened `config.toml` and removes the old `summary.json` (so that a run killed while
+/// it continues does not look finished). Returns the lengthened configuration, to resume with.
+pub fn extend(config: &Config, out: &Path, production: f64) -> Result<Config> {
+    let ck = out.join("checkpoint.json");
+    if !ck.exists() {
+        bail!("{} has no checkpoint.json to continue from", out.display());
+    }
+    let mut longer = config.clone();
+    longer.run.production = production;
+    longer.validate().context("the lengthened run")?;
+    let reached = Checkpoint::read(&ck)?.state.step();
+    let end = total_steps(&longer)?;
+    if end < reached {
+        bail!(
+            "--production {production}: allowed: at least {:.4} τ0 (the run's checkpoint is at step {reached}, \
+             {:.4} τ0 into production)",
+            (reached as f64 * config.run.dt - config.run.equilibration).max(0.0),
+            (reached as f64 * config.run.dt - config.run.equilibration).max(0.0),
+        );
+    }
+    write_atomic(&out.join("config.toml"), &longer.documented_toml())?;
+    let summary = out.join("summary.json");
+    if summary.exists() {
+        fs::remove_file(&summary).with_context(|| format!("removing {}", summary.display()))?;
+    }
+    Ok(longer)
+}
+
+/// Steps of equilibration and production of `config`.
+pub fn total_steps(config: &Config) -> Result<u64> {
+    Ok(config.steps("run.equilibration", config.run.equilibration)?
+        + config.steps("run.production", config.run.production)?)
 }
 
 /// Plateau values and the steady-state test from the files of a finished run.

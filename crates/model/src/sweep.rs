@@ -23,9 +23,12 @@
 //! The sweep directory holds `sweep.toml` (the spec with its base folded in: the directory is
 //! self-contained), `base.toml`, `version.json`, one run directory per point and replica under
 //! `runs/` (see [`crate::runner`]), `results.csv` (one row per finished point and replica) and
-//! `points.csv` (replica means per point). A run is finished when its `summary.json` exists;
-//! a rerun skips finished runs and resumes interrupted ones from their checkpoints, and since runs
-//! are deterministic, a killed and rerun sweep ends with the same results as an unbroken one.
+//! `points.csv` (replica means per point). A run is finished when its `summary.json` exists
+//! and counts the steps its configuration asks for; a rerun skips finished runs and resumes
+//! interrupted ones from their checkpoints, and since runs are deterministic, a killed and rerun
+//! sweep ends with the same results as an unbroken one. A sweep may be lengthened: rerun with
+//! `run.production` raised (and nothing else changed), and every run continues from where it
+//! ended (see [`crate::runner`]) rather than starting again.
 
 use crate::config::Config;
 use crate::files::rheology;
@@ -378,8 +381,26 @@ pub struct RunOptions {
     pub skip_memory_check: bool,
 }
 
-fn total_steps(c: &Config) -> Result<u64> {
-    Ok(c.steps("run.equilibration", c.run.equilibration)? + c.steps("run.production", c.run.production)?)
+use runner::total_steps;
+
+impl Sweep {
+    /// Whether `job` has finished: its `summary.json` exists and (but for a rheology run) counts
+    /// the steps its configuration asks for, so a run of a lengthened sweep is not.
+    pub fn is_finished(&self, job: &Job) -> bool {
+        let Ok(text) = fs::read_to_string(job.dir.join("summary.json")) else { return false };
+        if self.rheo.is_some() {
+            return true;
+        }
+        let steps = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["steps"].as_u64());
+        steps.is_some() && steps == total_steps(&job.config).ok()
+    }
+}
+
+/// Whether `new` is `old` with a production at least as long (all a rerun may change).
+fn lengthens(old: &Config, new: &Config) -> bool {
+    let mut same = old.clone();
+    same.run.production = new.run.production;
+    same == *new && new.run.production >= old.run.production
 }
 
 /// Writes the sweep directory's spec files, or checks that `out` holds this same sweep.
@@ -390,13 +411,17 @@ pub fn prepare(sweep: &Sweep, out: &Path) -> Result<()> {
         let old_spec = fs::read_to_string(&spec_path)?;
         // The base is compared as parameters, not text: a newer version documents new keys
         // (at defaults that leave the physics as it was) and may word its comments otherwise.
+        // A longer production is allowed: the runs continue.
         let old_base = fs::read_to_string(out.join("base.toml")).ok().and_then(|t| Config::from_toml(&t).ok());
-        if old_spec != spec || old_base.as_ref() != Some(&sweep.base) {
+        let Some(old_base) = old_base.filter(|b| old_spec == spec && lengthens(b, &sweep.base)) else {
             bail!(
-                "{} holds a different sweep (its sweep.toml or base.toml differ from this one); \
-                 choose another --out, or rerun with DIR's own sweep.toml",
+                "{} holds a different sweep (its sweep.toml or base.toml differ from this one; a rerun may \
+                 only lengthen run.production); choose another --out, or rerun with DIR's own sweep.toml",
                 out.display()
             );
+        };
+        if old_base.run.production != sweep.base.run.production {
+            write_atomic(&out.join("base.toml"), &base)?;
         }
         return Ok(());
     }
@@ -415,7 +440,7 @@ pub fn run(sweep: &Sweep, out: &Path, opts: &RunOptions, report: &(dyn Fn(SweepE
     if let Some(subset) = &opts.subset {
         jobs.retain(|j| subset.contains(&j.point));
     }
-    let finished = |j: &Job| j.dir.join("summary.json").exists();
+    let finished = |j: &Job| sweep.is_finished(j);
     let mut total = 0;
     let mut done = 0;
     for j in &jobs {
@@ -495,6 +520,10 @@ fn run_job(
         return Ok(finished);
     }
     let resume = job.dir.join("checkpoint.json").exists();
+    if job.dir.join("summary.json").exists() {
+        // A run of a lengthened sweep: it continues from its end.
+        runner::extend(&job.config, &job.dir, job.config.run.production)?;
+    }
     let _ = fs::remove_file(job.dir.join("error.txt"));
     let mut last = None;
     let mut progress = |r: Report| {
@@ -545,9 +574,9 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
         let mut steady = 0;
         let axes = axis_columns(sweep, point);
         let model = Model::of(&jobs[0].config);
-        for job in &jobs {
+        for job in jobs.iter().filter(|j| sweep.is_finished(j)) {
             let path = job.dir.join("summary.json");
-            let Ok(text) = fs::read_to_string(&path) else { continue };
+            let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
             let s: serde_json::Value =
                 serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))?;
             finished += 1;
@@ -767,10 +796,13 @@ pub fn run_replica_on(
         bail!("--replica {replica}: allowed: 0 to {} (the sweep has {} replicas)", sweep.replicas - 1, sweep.replicas);
     }
     let job = sweep.jobs(out, Some(point))?.swap_remove(replica);
-    if job.dir.join("summary.json").exists() {
+    if sweep.is_finished(&job) {
         return Ok(true);
     }
     let resume = job.dir.join("checkpoint.json").exists();
+    if decomposition.is_root() && job.dir.join("summary.json").exists() {
+        runner::extend(&job.config, &job.dir, job.config.run.production)?;
+    }
     let summary = runner::run_on(decomposition, &job.config, &job.dir, resume, None, &mut |_| {})?;
     Ok(summary.is_some())
 }
