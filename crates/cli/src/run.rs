@@ -139,7 +139,13 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
         return Ok(());
     }
     if !args.no_memory_check {
-        biofilm_model::memory::check(&config, 1)?;
+        // On ranks, each one on this node builds and settles the whole system before it takes
+        // its domain.
+        let here = if comm.is_some() { ranks_on_this_node() } else { 1 };
+        biofilm_model::memory::check(&config, here).with_context(|| match here {
+            1 => String::from("checking the memory"),
+            n => format!("{n} MPI ranks on this node, each building the whole system before it takes its domain"),
+        })?;
     }
     let bar = if args.quiet || !root { ProgressBar::hidden() } else { ProgressBar::new(0) };
     let steps = ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} steps (eta {eta}) {msg}")?;
@@ -177,4 +183,23 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&s)?);
     }
     Ok(())
+}
+
+/// MPI ranks on this node, from the launcher's environment (Open MPI, MPICH, Slurm's largest
+/// tasks per node); 1 when it says nothing.
+fn ranks_on_this_node() -> usize {
+    let var = |v: &str| std::env::var(v).ok();
+    let slurm = || {
+        // "4", "4(x2)", "4(x2),3": the counts per node, the largest first or not.
+        var("SLURM_STEP_TASKS_PER_NODE")?
+            .split(',')
+            .filter_map(|part| part.split('(').next()?.trim().parse::<usize>().ok())
+            .max()
+    };
+    ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"]
+        .iter()
+        .find_map(|v| var(v)?.trim().parse().ok())
+        .or_else(slurm)
+        .unwrap_or(1)
+        .max(1)
 }
