@@ -52,25 +52,13 @@ fn a_finished_run_continued_writes_what_the_longer_run_writes() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
-const SPEC: &str = r#"
-[sweep]
-replicas = 1
-seed = 5
-threads_per_run = 1
-[set]
-"box.length" = 10.0
-"bacteria.count" = 1
-"polymers.chains" = 4
-"polymers.length" = 20
-"run.equilibration" = 1.0
-"run.production" = 6.0
-"run.thermo_every" = 0.25
-"run.trajectory_every" = 2.0
-"run.checkpoint_every" = 2.0
-"crosslinks.tau_g" = 0.5
-[grid]
-"bacteria.sticky_fraction" = [0.1, 0.6]
-"#;
+/// [`common::SMALL_SWEEP`] with one replica and 6 τ0 of production.
+fn spec() -> String {
+    common::SMALL_SWEEP
+        .replace("replicas = 2", "replicas = 1")
+        .replace("\"run.production\" = 10.0", "\"run.production\" = 6.0")
+        .replace("\"run.trajectory_every\" = 5.0", "\"run.trajectory_every\" = 2.0")
+}
 
 /// A sweep rerun with a longer production continues every run; any other change, or a shorter
 /// production, is refused.
@@ -78,11 +66,12 @@ threads_per_run = 1
 fn a_sweep_lengthened_continues_its_runs() {
     let dir = common::fresh("extend-sweep");
     let opts = RunOptions { jobs: 1, ..RunOptions::default() };
-    let short = Sweep::from_toml(SPEC, Path::new(".")).unwrap();
+    let short = Sweep::from_toml(&spec(), Path::new(".")).unwrap();
     sweep::run(&short, &dir, &opts, &|_| {}).unwrap();
     let rows = |d: &Path| timeseries_rows(&d.join("runs/p0001-r00"));
     assert_eq!(rows(&dir), 28);
-    let long = Sweep::from_toml(&SPEC.replace("\"run.production\" = 6.0", "\"run.production\" = 10.0"), Path::new("."));
+    let long =
+        Sweep::from_toml(&spec().replace("\"run.production\" = 6.0", "\"run.production\" = 10.0"), Path::new("."));
     let long = long.unwrap();
     let jobs = long.jobs(&dir, None).unwrap();
     assert!(jobs.iter().all(|j| !long.is_finished(j)), "runs of the shorter sweep count as finished");
@@ -99,8 +88,11 @@ fn a_sweep_lengthened_continues_its_runs() {
         let a = fs::read(j.dir.join("timeseries.csv")).unwrap();
         assert!(a == fs::read(fresh.join("runs").join(name).join("timeseries.csv")).unwrap(), "{name:?}");
     }
-    for (from, to) in [("\"run.production\" = 6.0", "\"run.production\" = 4.0"), ("seed = 5", "seed = 6")] {
-        let other = Sweep::from_toml(&SPEC.replace(from, to), Path::new(".")).unwrap();
+    // Against the lengthened sweep (production 10): a shorter production, or another seed.
+    let lengthened = spec().replace("\"run.production\" = 6.0", "\"run.production\" = 10.0");
+    for (from, to) in [("\"run.production\" = 10.0", "\"run.production\" = 8.0"), ("seed = 3", "seed = 4")] {
+        assert!(lengthened.contains(from), "{from}");
+        let other = Sweep::from_toml(&lengthened.replace(from, to), Path::new(".")).unwrap();
         let e = sweep::run(&other, &dir, &opts, &|_| {}).unwrap_err().to_string();
         assert!(e.contains("holds a different sweep"), "{e}");
     }

@@ -8,25 +8,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-const SPEC: &str = r#"
-[sweep]
-replicas = 2
-seed = 3
-threads_per_run = 1
-[set]
-"box.length" = 10.0
-"bacteria.count" = 1
-"polymers.chains" = 4
-"polymers.length" = 20
-"run.equilibration" = 1.0
-"run.production" = 10.0
-"run.thermo_every" = 0.25
-"run.trajectory_every" = 5.0
-"run.checkpoint_every" = 2.0
-"crosslinks.tau_g" = 0.5
-[grid]
-"bacteria.sticky_fraction" = [0.1, 0.6]
-"#;
+use common::SMALL_SWEEP as SPEC;
 
 fn fresh(name: &str) -> PathBuf {
     common::fresh(&format!("sweep-test-{name}"))

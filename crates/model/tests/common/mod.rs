@@ -24,6 +24,28 @@ pub fn small(seed: u64) -> Config {
     c
 }
 
+/// A small sweep (two points × two replicas of a box of 10 with one bacterium and four chains,
+/// 11 τ0 each, a few seconds a run) for the sweep machinery's tests.
+pub const SMALL_SWEEP: &str = r#"
+[sweep]
+replicas = 2
+seed = 3
+threads_per_run = 1
+[set]
+"box.length" = 10.0
+"bacteria.count" = 1
+"polymers.chains" = 4
+"polymers.length" = 20
+"run.equilibration" = 1.0
+"run.production" = 10.0
+"run.thermo_every" = 0.25
+"run.trajectory_every" = 5.0
+"run.checkpoint_every" = 2.0
+"crosslinks.tau_g" = 0.5
+[grid]
+"bacteria.sticky_fraction" = [0.1, 0.6]
+"#;
+
 /// An empty scratch path `biofilm-{name}-{pid}` in the temporary directory (anything an
 /// earlier run left there is removed; the directory itself is not created).
 pub fn fresh(name: &str) -> PathBuf {
