@@ -60,6 +60,9 @@ if err=$(timeout 120 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofi
     echo "biofilm run under mpirun over a finished run did not fail"; exit 1
 fi
 echo "$err" | grep -q "already holds a run" || { echo "no error message from the ranks: $err"; exit 1; }
+# A finished run on 2 ranks lengthened on 3 (from the checkpoint of its last step).
+mpirun --oversubscribe -np 3 "$bin" run --resume "$runs/two" --production 6 --quiet > /dev/null
+grep -q '"steps": 700' "$runs/two/summary.json" || { echo "the run lengthened under mpirun did not reach 7 τ0"; exit 1; }
 # One sweep replica under mpirun (what `biofilm sweep --emit-slurm --tasks-per-point N` starts
 # with srun) gives the replica a one-process sweep gives.
 cat > "$runs/spec.toml" <<'SPEC'
