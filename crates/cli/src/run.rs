@@ -97,7 +97,7 @@ fn read_config(path: &PathBuf) -> Result<Config> {
 pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
     let comm = comm.filter(|c| c.size() > 1);
     let grid = args.ranks_grid.as_deref().map(RankGrid::parse).transpose()?;
-    if grid.is_some() && comm.is_none() {
+    if grid.is_some() && comm.is_none() && !args.emit_slurm {
         bail!("--ranks-grid cuts a run over MPI ranks: start it with `mpirun -np N` (a build with --features mpi)");
     }
     let decomposition = match comm {
@@ -134,7 +134,18 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
         fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let out = fs::canonicalize(&out)?;
         let exe = std::env::current_exe().context("locating the biofilm binary")?;
-        let script = runner::prepare_slurm_run(&config, &out, &exe.display().to_string(), args.tasks)?;
+        if let Some(g) = &grid
+            && g.ranks() != args.tasks
+        {
+            bail!(
+                "--ranks-grid {:?} needs {} ranks: allowed: a grid of --tasks {} ranks",
+                g.dims,
+                g.ranks(),
+                args.tasks
+            );
+        }
+        let grid = args.ranks_grid.as_deref();
+        let script = runner::prepare_slurm_run(&config, &out, &exe.display().to_string(), args.tasks, grid)?;
         println!("wrote {}; submit it with sbatch", script.display());
         return Ok(());
     }

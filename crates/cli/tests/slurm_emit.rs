@@ -63,7 +63,16 @@ fn a_run_emitted_for_mpi_ranks_asks_for_them_and_one_task_runs_as_plain_bash() {
     let config = dir.join("small.toml");
     fs::write(&config, CONFIG).unwrap();
     let ranks = dir.join("ranks");
-    ok(biofilm().arg("run").arg(&config).arg("--out").arg(&ranks).args(["--emit-slurm", "--tasks", "4"]));
+    let emit = ["--emit-slurm", "--tasks", "4", "--ranks-grid"];
+    let o = biofilm().arg("run").arg(&config).arg("--out").arg(&ranks).args(emit).arg("1x1x2").output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("allowed: a grid of --tasks 4 ranks"), "{o:?}");
+    ok(biofilm().arg("run").arg(&config).arg("--out").arg(&ranks).args([
+        "--emit-slurm",
+        "--tasks",
+        "4",
+        "--ranks-grid",
+        "1x2x2",
+    ]));
     let script = fs::read_to_string(ranks.join("run.slurm")).unwrap();
     for want in [
         "#SBATCH --ntasks=4",

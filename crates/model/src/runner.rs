@@ -366,9 +366,10 @@ pub fn run_on(
 /// build with `--features mpi`; one task runs in one process) of `run.threads` threads each. A job
 /// cut short (a time limit, a failure) continues from the last checkpoint when submitted again,
 /// and one submitted after the run finished does nothing. The script reads `out/config.toml`,
-/// which [`prepare_slurm_run`] writes.
-pub fn slurm_script(config: &Config, out: &Path, exe: &str, tasks: usize) -> String {
+/// which [`prepare_slurm_run`] writes; `grid` (PXxPYxPZ) is passed on as `--ranks-grid`.
+pub fn slurm_script(config: &Config, out: &Path, exe: &str, tasks: usize, grid: Option<&str>) -> String {
     let dir = out.display();
+    let grid = grid.map_or(String::new(), |g| format!(" --ranks-grid {g}"));
     let threads = config.run.threads.max(1);
     let launch = if tasks > 1 { format!("srun --mpi=pmix -n {tasks} ") } else { String::new() };
     format!(
@@ -384,9 +385,9 @@ pub fn slurm_script(config: &Config, out: &Path, exe: &str, tasks: usize) -> Str
          set -euo pipefail\n\
          if [ -f {dir}/summary.json ]; then echo \"{dir}: the run has finished\"; exit 0; fi\n\
          if [ -f {dir}/checkpoint.json ]; then\n\
-         \x20   {launch}{exe} run --resume {dir} --quiet\n\
+         \x20   {launch}{exe} run --resume {dir} --quiet{grid}\n\
          else\n\
-         \x20   {launch}{exe} run {dir}/config.toml --out {dir} --quiet\n\
+         \x20   {launch}{exe} run {dir}/config.toml --out {dir} --quiet{grid}\n\
          fi\n",
         every = config.run.checkpoint_every,
     )
@@ -395,7 +396,13 @@ pub fn slurm_script(config: &Config, out: &Path, exe: &str, tasks: usize) -> Str
 /// Writes `out/config.toml` (documented) and `out/run.slurm` ([`slurm_script`]) for the run of
 /// `config`, refusing a directory that holds another configuration's run. Returns the script's
 /// path.
-pub fn prepare_slurm_run(config: &Config, out: &Path, exe: &str, tasks: usize) -> Result<std::path::PathBuf> {
+pub fn prepare_slurm_run(
+    config: &Config,
+    out: &Path,
+    exe: &str,
+    tasks: usize,
+    grid: Option<&str>,
+) -> Result<std::path::PathBuf> {
     let path = out.join("config.toml");
     if let Ok(text) = fs::read_to_string(&path)
         && Config::from_toml(&text).ok().as_ref() != Some(config)
@@ -405,7 +412,7 @@ pub fn prepare_slurm_run(config: &Config, out: &Path, exe: &str, tasks: usize) -
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&path, &config.documented_toml())?;
     let script = out.join("run.slurm");
-    write_atomic(&script, &slurm_script(config, out, exe, tasks))?;
+    write_atomic(&script, &slurm_script(config, out, exe, tasks, grid))?;
     Ok(script)
 }
 
