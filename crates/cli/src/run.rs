@@ -54,8 +54,9 @@ pub struct RunArgs {
     /// Continue the run in this directory from its last checkpoint (uses its config.toml).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out", "box_length"])]
     resume: Option<PathBuf>,
-    /// With --resume: continue to this production (τ0), longer than the run's own: a finished
-    /// run goes on from its last step (the directory's config.toml is rewritten with it).
+    /// With --resume: run to this production (τ0) instead of the run's own, at least as far as
+    /// it has come; a finished run goes on from its last step (the directory's config.toml is
+    /// rewritten with it).
     #[arg(long, value_name = "T", requires = "resume")]
     production: Option<f64>,
     /// Stop after this many steps in total, as if killed (for testing resume).
