@@ -132,6 +132,11 @@ struct BenchResult {
     shear_rate: f64,
     wall_s: f64,
     atom_steps_per_s: f64,
+    /// The same over the median block of the timed steps (see [`Blocks`]; solvent and
+    /// polymer): less sensitive than the whole wall time to another tenant's burst on a shared
+    /// host.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    median_block_atom_steps_per_s: Option<f64>,
     neighbour_rebuilds: u64,
     steps_per_rebuild: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -168,6 +173,7 @@ impl BenchResult {
             shear_rate: args.shear,
             wall_s: wall,
             atom_steps_per_s: n as f64 * args.steps as f64 / wall,
+            median_block_atom_steps_per_s: None,
             neighbour_rebuilds: rebuilds,
             steps_per_rebuild: args.steps as f64 / rebuilds.max(1) as f64,
             pairs_per_bead: None,
@@ -248,6 +254,51 @@ impl Tally {
     }
 }
 
+/// What a timed run measured: its wall time (s), the list builds before it, the kinetics'
+/// share (one process) or seconds (a rank's, on ranks), and the median block's rate.
+struct Timing {
+    wall: f64,
+    rebuilds0: u64,
+    kinetics: Option<f64>,
+    median_block: Option<f64>,
+}
+
+impl Timing {
+    fn new(wall: f64, rebuilds0: u64) -> Self {
+        Self { wall, rebuilds0, kinetics: None, median_block: None }
+    }
+}
+
+/// The wall time of each block of the timed steps: twenty blocks (of at least 10 steps).
+struct Blocks {
+    steps: u64,
+    times: Vec<f64>,
+    since: Instant,
+}
+
+impl Blocks {
+    fn new(timed_steps: u64) -> Self {
+        Self { steps: (timed_steps / 20).max(10), times: Vec::new(), since: Instant::now() }
+    }
+
+    /// After the `done`-th timed step.
+    fn tick(&mut self, done: u64) {
+        if done.is_multiple_of(self.steps) {
+            self.times.push(self.since.elapsed().as_secs_f64());
+            self.since = Instant::now();
+        }
+    }
+
+    /// Atom-steps per second of `n` beads over the median block, with `times` the blocks'
+    /// (on ranks, each block's slowest rank).
+    fn median_rate(&self, n: usize, times: &[f64]) -> Option<f64> {
+        let mut t = times.to_vec();
+        t.sort_by(f64::total_cmp);
+        let median = *t.get(t.len() / 2)?;
+        Some(n as f64 * self.steps as f64 / median)
+    }
+}
+
 /// The engine workloads: warm-up, then the timed steps with samples every `sample_every`.
 fn time_engine(args: &BenchArgs) -> Result<()> {
     let mut sim = build(args).context("building the workload")?;
@@ -256,14 +307,18 @@ fn time_engine(args: &BenchArgs) -> Result<()> {
     let mut tally = Tally::default();
     let every = args.sample_every.max(1);
     let start = Instant::now();
+    let mut blocks = Blocks::new(args.steps);
     for k in args.warmup + 1..=args.warmup + args.steps {
         let measure = k.is_multiple_of(every);
         sim.advance(measure)?;
         if measure {
             tally.add(&sim.thermo());
         }
+        blocks.tick(k - args.warmup);
     }
-    report(args, &sim, start.elapsed().as_secs_f64(), rebuilds0, &tally, None)
+    let median = blocks.median_rate(sim.system.particles.len(), &blocks.times);
+    let timing = Timing { wall: start.elapsed().as_secs_f64(), rebuilds0, kinetics: None, median_block: median };
+    report(args, &sim, &tally, timing)
 }
 
 /// A solvent or polymer workload cut over the ranks of `comm`, as [`time_engine`] would run it,
@@ -279,30 +334,29 @@ fn time_decomposed(args: &BenchArgs, comm: &dyn Comm) -> Result<()> {
     let mut tally = Tally::default();
     let every = args.sample_every.max(1);
     let start = Instant::now();
+    let mut blocks = Blocks::new(args.steps);
     for k in args.warmup + 1..=args.warmup + args.steps {
         let measure = k.is_multiple_of(every);
         sim.advance(measure)?;
         if measure {
             tally.add(&sim.thermo());
         }
+        blocks.tick(k - args.warmup);
     }
-    report_ranks(args, &sim, n, start.elapsed().as_secs_f64(), rebuilds0, &tally, None)
+    let wall = start.elapsed().as_secs_f64();
+    // Each block's slowest rank.
+    let all = sim.comm().all_gather(&blocks.times);
+    let slowest: Vec<f64> = (0..blocks.times.len()).map(|b| all.iter().map(|t| t[b]).fold(0.0, f64::max)).collect();
+    let median = blocks.median_rate(n, &slowest);
+    report_ranks(args, &sim, n, &tally, Timing { wall, rebuilds0, kinetics: None, median_block: median })
 }
 
-/// Prints (on rank 0) the JSON result of a run on ranks that ended in `sim`: `wall` and
-/// `kinetics_s` are this rank's seconds, and the slowest rank's are reported (collective).
-fn report_ranks(
-    args: &BenchArgs,
-    sim: &Decomposed,
-    n: usize,
-    wall: f64,
-    rebuilds0: u64,
-    tally: &Tally,
-    kinetics_s: Option<f64>,
-) -> Result<()> {
+/// Prints (on rank 0) the JSON result of a run on ranks that ended in `sim`: the wall and
+/// kinetics seconds of `t` are this rank's, and the slowest rank's are reported (collective).
+fn report_ranks(args: &BenchArgs, sim: &Decomposed, n: usize, tally: &Tally, t: Timing) -> Result<()> {
     let comm = sim.comm();
-    let wall = comm.max(wall);
-    let kinetics = kinetics_s.map(|k| comm.max(k) / wall);
+    let wall = comm.max(t.wall);
+    let kinetics = t.kinetics.map(|k| comm.max(k) / wall);
     let ghosts = comm.sum(&[sim.ghosts() as f64])[0] / comm.size() as f64;
     if comm.rank() != 0 {
         return Ok(());
@@ -313,7 +367,8 @@ fn report_ranks(
         ghosts_per_rank: Some(ghosts),
         kernels: Some(sim.kernels().clone()),
         kinetics_fraction: kinetics,
-        ..BenchResult::common(args, n, wall, sim.rebuilds() - rebuilds0, tally)
+        median_block_atom_steps_per_s: t.median_block,
+        ..BenchResult::common(args, n, wall, sim.rebuilds() - t.rebuilds0, tally)
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(())
@@ -364,8 +419,12 @@ fn time_biofilm(args: &BenchArgs, decomposition: Decomposition) -> Result<()> {
     let state = run.into_state();
     let kinetics_s = state.kinetics_wall_s - kinetics0;
     match &state.bio.sim {
-        Dynamics::One(sim) => report(args, sim, wall, rebuilds0, &tally, Some(kinetics_s / wall)),
-        Dynamics::Ranks(d) => report_ranks(args, d, n, wall, rebuilds0, &tally, Some(kinetics_s)),
+        Dynamics::One(sim) => {
+            report(args, sim, &tally, Timing { kinetics: Some(kinetics_s / wall), ..Timing::new(wall, rebuilds0) })
+        }
+        Dynamics::Ranks(d) => {
+            report_ranks(args, d, n, &tally, Timing { kinetics: Some(kinetics_s), ..Timing::new(wall, rebuilds0) })
+        }
     }
 }
 
@@ -377,23 +436,17 @@ fn rebuilds(sim: &Dynamics) -> u64 {
     }
 }
 
-/// Prints the JSON result of `wall` seconds of timed steps that ended in `sim`.
-fn report(
-    args: &BenchArgs,
-    sim: &Simulation,
-    wall: f64,
-    rebuilds0: u64,
-    tally: &Tally,
-    kinetics_fraction: Option<f64>,
-) -> Result<()> {
+/// Prints the JSON result of the timed steps `t` that ended in `sim`.
+fn report(args: &BenchArgs, sim: &Simulation, tally: &Tally, t: Timing) -> Result<()> {
     let n = sim.system.particles.len();
-    let rebuilds = sim.neighbour_list().rebuilds() - rebuilds0;
+    let rebuilds = sim.neighbour_list().rebuilds() - t.rebuilds0;
     let result = BenchResult {
         pairs_per_bead: Some(sim.neighbour_list().pair_count() as f64 / n as f64),
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
-        kinetics_fraction,
+        kinetics_fraction: t.kinetics,
+        median_block_atom_steps_per_s: t.median_block,
         kernels: Some(sim.kernels().clone()),
-        ..BenchResult::common(args, n, wall, rebuilds, tally)
+        ..BenchResult::common(args, n, t.wall, rebuilds, tally)
     };
     println!("{}", serde_json::to_string_pretty(&result)?);
     Ok(())
