@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `biofilm sweep`.
 #[derive(Args, Debug)]
 pub struct SweepArgs {
-    /// Sweep file (TOML: [sweep], [set], [grid]; see the crate docs or README). Without it, the
+    /// Sweep file (TOML: `[sweep]`, `[set]`, `[grid]`; see the crate docs or README). Without it, the
     /// sweep.toml of --out DIR is used, which continues that sweep.
     sweep: Option<PathBuf>,
     /// A built-in sweep instead of a file: `sticky` (x, y against r for three K_CL) or `energies`

@@ -5,7 +5,7 @@
 //! rank, in rank order. The reductions are built on them and add in a fixed order (a sum goes
 //! up a binomial tree and back down), so they do not depend on how the MPI library combines
 //! values, and every rank holds the same bits. [`ThreadComm`] runs the ranks as threads of one process
-//! (tests, and a decomposed run without MPI); with the cargo feature `mpi`, [`MpiComm`]
+//! (tests, and a decomposed run without MPI); with the cargo feature `mpi`, `MpiComm`
 //! runs them as MPI processes. Every rank must call the operations in the same order.
 
 use std::sync::mpsc::{Receiver, Sender, channel};

@@ -1,7 +1,7 @@
 //! `timeseries.csv`: one row per sample of a run (every `run.thermo_every`); a [`Row`] is what
 //! the model calls its observables ([`crate::biofilm::Observables`]).
 //!
-//! The writer formats one row to a line ([`line`]) so that the runner writes it into the file it
+//! The writer formats one row to a line ([`line()`]) so that the runner writes it into the file it
 //! owns (and measures at checkpoints) with no buffer in between; [`HEADER`] is the first line.
 //! Times have four decimals, other reals six, counts none.
 
