@@ -82,7 +82,15 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
     if let Some(dir) = &args.collect {
         let s = load(None, dir)?;
         let n = sweep::collect(&s, dir)?;
-        println!("{n} of {} runs finished; tables in {}", s.n_points() * s.replicas, dir.display());
+        // Of those, the runs that reached their steady state (a rheology sweep has no such test).
+        let steady = biofilm_model::files::sweep_tables::Points::read(&dir.join("points.csv"))
+            .ok()
+            .filter(|_| s.rheo.is_none())
+            .map(|p| {
+                format!(" ({} reached their steady state)", p.rows.iter().map(|r| r.steady_replicas).sum::<usize>())
+            });
+        let total = s.n_points() * s.replicas;
+        println!("{n} of {total} runs finished{}; tables in {}", steady.unwrap_or_default(), dir.display());
         return Ok(());
     }
     let s = match &args.preset {
