@@ -181,6 +181,10 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             r.density_outside
             ))
         }
+        runner::Report::Ranks(n, [px, py, pz], ghosts) if root => {
+            bar.suspend(|| eprintln!("cut over {n} MPI ranks on a {px}x{py}x{pz} grid ({ghosts} ghosts on rank 0)"))
+        }
+        runner::Report::Ranks(..) => {}
         runner::Report::Step(k, total, o) => {
             bar.set_length(total);
             bar.set_position(k);

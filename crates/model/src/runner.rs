@@ -265,6 +265,8 @@ pub enum Report<'a> {
     Building(usize, usize),
     /// The system was built (or rebuilt for a resume): its counts.
     Built(&'a BuildReport),
+    /// The run is cut over ranks: their number, the rank grid and this rank's ghosts.
+    Ranks(usize, [usize; 3], usize),
     /// Steps done, steps in total, and the sample of this step if one was taken.
     Step(u64, u64, Option<&'a Observables>),
 }
@@ -312,7 +314,6 @@ pub fn run_on(
     let built = builder::build_reporting(config, &mut |placed, all| progress(Report::Building(placed, all)))?;
     let report = built.report.clone();
     progress(Report::Built(&report));
-    let report_step = ProgressReporter::new(|k, o: Option<&Observables>| progress(Report::Step(k, total, o)));
     let checkpoint = if resume {
         Some(Checkpoint::read(&ckpt_path)?)
     } else {
@@ -330,6 +331,10 @@ pub fn run_on(
         Some(ck) => ck.restore(config, built, decomposition)?,
         None => RunState::new(Biofilm::new_on(config, built, decomposition)?),
     };
+    if let Dynamics::Ranks(d) = &state.bio.sim {
+        progress(Report::Ranks(d.grid().ranks(), d.grid().dims, d.ghosts()));
+    }
+    let report_step = ProgressReporter::new(|k, o: Option<&Observables>| progress(Report::Step(k, total, o)));
     // The kernels of this session (a resumed one times them again, on its own machine).
     if root {
         write_version(out, Some(&state.bio.sim))?;
