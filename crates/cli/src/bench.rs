@@ -254,8 +254,8 @@ impl Tally {
     }
 }
 
-/// What a timed run measured: its wall time (s), the list builds before it, the kinetics'
-/// share (one process) or seconds (a rank's, on ranks), and the median block's rate.
+/// What a timed run measured: its wall time (s), the list builds before it, the seconds spent in
+/// the kinetics (this rank's, on ranks) and the median block's rate.
 struct Timing {
     wall: f64,
     rebuilds0: u64,
@@ -417,14 +417,10 @@ fn time_biofilm(args: &BenchArgs, decomposition: Decomposition) -> Result<()> {
     run.run(args.warmup + args.steps, &mut StepBudget::unlimited())?;
     let wall = start.elapsed().as_secs_f64();
     let state = run.into_state();
-    let kinetics_s = state.kinetics_wall_s - kinetics0;
+    let timing = Timing { kinetics: Some(state.kinetics_wall_s - kinetics0), ..Timing::new(wall, rebuilds0) };
     match &state.bio.sim {
-        Dynamics::One(sim) => {
-            report(args, sim, &tally, Timing { kinetics: Some(kinetics_s / wall), ..Timing::new(wall, rebuilds0) })
-        }
-        Dynamics::Ranks(d) => {
-            report_ranks(args, d, n, &tally, Timing { kinetics: Some(kinetics_s), ..Timing::new(wall, rebuilds0) })
-        }
+        Dynamics::One(sim) => report(args, sim, &tally, timing),
+        Dynamics::Ranks(d) => report_ranks(args, d, n, &tally, timing),
     }
 }
 
@@ -443,7 +439,7 @@ fn report(args: &BenchArgs, sim: &Simulation, tally: &Tally, t: Timing) -> Resul
     let result = BenchResult {
         pairs_per_bead: Some(sim.neighbour_list().pair_count() as f64 / n as f64),
         peak_rss_bytes_per_bead: peak_rss_bytes().map(|b| b / n as f64),
-        kinetics_fraction: t.kinetics,
+        kinetics_fraction: t.kinetics.map(|k| k / t.wall),
         median_block_atom_steps_per_s: t.median_block,
         kernels: Some(sim.kernels().clone()),
         ..BenchResult::common(args, n, t.wall, rebuilds, tally)

@@ -113,7 +113,8 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             }
             let config = read_config(&dir.join("config.toml"))?;
             let config = match args.production {
-                // Every rank checks; rank 0 (or the one process) rewrites the directory.
+                // Rank 0 (or the one process) checks and rewrites the directory (an error there
+                // ends every rank); the others take the same lengthened configuration.
                 Some(t) if root => runner::extend(&config, dir, t)?,
                 Some(t) => Config { run: biofilm_model::config::Run { production: t, ..config.run }, ..config },
                 None => config,

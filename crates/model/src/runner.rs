@@ -305,9 +305,7 @@ pub fn run_on(
     progress: Progress,
 ) -> Result<Option<Summary>> {
     let root = decomposition.is_root();
-    let n_eq = config.steps("run.equilibration", config.run.equilibration)?;
-    let n_prod = config.steps("run.production", config.run.production)?;
-    let total = n_eq + n_prod;
+    let total = total_steps(config)?;
     let ckpt_every = config.steps("run.checkpoint_every", config.run.checkpoint_every)?.max(1);
     let [series, events, trajectory] = [out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")];
     let ckpt_path = out.join("checkpoint.json");
@@ -339,13 +337,13 @@ pub fn run_on(
     if root {
         write_version(out, Some(&state.bio.sim))?;
     }
-    let file = |path: &Path| root.then(|| path.to_path_buf());
-    let [events, trajectory, series] = [file(&events), file(&trajectory), file(&series)];
+    // Only rank 0 (or the one process) has the files open.
+    let [events, trajectory, series] = [&events, &trajectory, &series].map(|p| root.then_some(p.as_path()));
     let mut run = RunLoop::new(state)
         .with(CrosslinkUpdater::new(config)?)
-        .with(EventsWriter::open(events.as_deref(), config, saved("events").as_ref())?)
-        .with(TrajectoryWriter::open(trajectory.as_deref(), config, saved("trajectory").as_ref())?)
-        .with(TimeseriesWriter::open(series.as_deref(), config, saved("timeseries").as_ref())?);
+        .with(EventsWriter::open(events, config, saved("events").as_ref())?)
+        .with(TrajectoryWriter::open(trajectory, config, saved("trajectory").as_ref())?)
+        .with(TimeseriesWriter::open(series, config, saved("timeseries").as_ref())?);
     if checkpoint.is_none() {
         run.begin()?;
     }
@@ -436,11 +434,10 @@ pub fn extend(config: &Config, out: &Path, production: f64) -> Result<Config> {
     let reached = Checkpoint::read(&ck)?.state.step();
     let end = total_steps(&longer)?;
     if end < reached {
+        let into = (reached as f64 * config.run.dt - config.run.equilibration).max(0.0);
         bail!(
-            "--production {production}: allowed: at least {:.4} τ0 (the run's checkpoint is at step {reached}, \
-             {:.4} τ0 into production)",
-            (reached as f64 * config.run.dt - config.run.equilibration).max(0.0),
-            (reached as f64 * config.run.dt - config.run.equilibration).max(0.0),
+            "--production {production}: allowed: at least {into:.4} τ0 (the run's checkpoint is at step {reached}, \
+             {into:.4} τ0 into production)"
         );
     }
     write_atomic(&out.join("config.toml"), &longer.documented_toml())?;

@@ -31,11 +31,12 @@
 //! ended (see [`crate::runner`]) rather than starting again.
 
 use crate::config::Config;
+use crate::dynamics::Decomposition;
 use crate::files::rheology;
 use crate::files::sweep_tables::{Model, PointMeans, Points, Results, RunResult};
 use crate::rheo::Protocol;
 use crate::rng_streams;
-use crate::runner::{self, Report, write_atomic};
+use crate::runner::{self, Report, total_steps, write_atomic};
 use anyhow::{Context, Result, anyhow, bail};
 use biofilm_analysis::stats::combine_replicas;
 use biofilm_analysis::table::Table;
@@ -381,18 +382,20 @@ pub struct RunOptions {
     pub skip_memory_check: bool,
 }
 
-use runner::total_steps;
-
 impl Sweep {
     /// Whether `job` has finished: its `summary.json` exists and (but for a rheology run) counts
     /// the steps its configuration asks for, so a run of a lengthened sweep is not.
     pub fn is_finished(&self, job: &Job) -> bool {
-        let Ok(text) = fs::read_to_string(job.dir.join("summary.json")) else { return false };
-        if self.rheo.is_some() {
-            return true;
-        }
-        let steps = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["steps"].as_u64());
-        steps.is_some() && steps == total_steps(&job.config).ok()
+        self.finished_summary(job).is_some()
+    }
+
+    /// The `summary.json` of `job` if it has finished (see [`Self::is_finished`]).
+    fn finished_summary(&self, job: &Job) -> Option<serde_json::Value> {
+        let text = fs::read_to_string(job.dir.join("summary.json")).ok()?;
+        let summary: serde_json::Value = serde_json::from_str(&text).ok()?;
+        let done = self.rheo.is_some()
+            || summary["steps"].as_u64().is_some_and(|steps| Some(steps) == total_steps(&job.config).ok());
+        done.then_some(summary)
     }
 }
 
@@ -519,11 +522,6 @@ fn run_job(
         }
         return Ok(finished);
     }
-    let resume = job.dir.join("checkpoint.json").exists();
-    if job.dir.join("summary.json").exists() {
-        // A run of a lengthened sweep: it continues from its end.
-        runner::extend(&job.config, &job.dir, job.config.run.production)?;
-    }
     let _ = fs::remove_file(job.dir.join("error.txt"));
     let mut last = None;
     let mut progress = |r: Report| {
@@ -532,8 +530,22 @@ fn run_job(
             last = Some(k);
         }
     };
-    let summary = runner::run(&job.config, &job.dir, resume, stop_after, &mut progress)?;
-    Ok(summary.is_some())
+    Ok(continue_job(job, Decomposition::Whole, stop_after, &mut progress)?.is_some())
+}
+
+/// Starts `job`, or continues it from its checkpoint: an interrupted run, or a finished one of
+/// a lengthened sweep, which goes on from its end (rank 0 rewrites its directory for that).
+fn continue_job(
+    job: &Job,
+    decomposition: Decomposition,
+    stop_after: Option<u64>,
+    progress: runner::Progress,
+) -> Result<Option<runner::Summary>> {
+    let resume = job.dir.join("checkpoint.json").exists();
+    if decomposition.is_root() && job.dir.join("summary.json").exists() {
+        runner::extend(&job.config, &job.dir, job.config.run.production)?;
+    }
+    runner::run_on(decomposition, &job.config, &job.dir, resume, stop_after, progress)
 }
 
 /// The plateau quantities that go into the tables, each with its error.
@@ -574,11 +586,7 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
         let mut steady = 0;
         let axes = axis_columns(sweep, point);
         let model = Model::of(&jobs[0].config);
-        for job in jobs.iter().filter(|j| sweep.is_finished(j)) {
-            let path = job.dir.join("summary.json");
-            let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            let s: serde_json::Value =
-                serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))?;
+        for (job, s) in jobs.iter().filter_map(|j| Some((j, sweep.finished_summary(j)?))) {
             finished += 1;
             let st = runner::steady_state(&job.dir, job.config.run.equilibration)?;
             steady += usize::from(st.reached);
@@ -635,7 +643,7 @@ fn collect_rheo(sweep: &Sweep, out: &Path) -> Result<usize> {
         let lead: Vec<String> =
             axis_columns(sweep, point).into_iter().chain(Model::of(&jobs[0].config).cells()).collect();
         let mut tables = Vec::new();
-        for job in jobs.iter().filter(|j| j.dir.join("summary.json").exists()) {
+        for job in jobs.iter().filter(|j| sweep.is_finished(j)) {
             let path = rheology::TABLES
                 .iter()
                 .map(|f| job.dir.join(f))
@@ -783,7 +791,7 @@ pub fn run_replica_on(
     out: &Path,
     point: usize,
     replica: usize,
-    decomposition: crate::dynamics::Decomposition,
+    decomposition: Decomposition,
 ) -> Result<bool> {
     if !out.join("sweep.toml").exists() {
         bail!(
@@ -791,7 +799,11 @@ pub fn run_replica_on(
             out.display()
         );
     }
-    prepare(sweep, out)?;
+    // Rank 0 checks the directory (and, for a lengthened sweep, rewrites base.toml): ranks must
+    // not write the same file side by side, and an error there ends them all.
+    if decomposition.is_root() {
+        prepare(sweep, out)?;
+    }
     if replica >= sweep.replicas {
         bail!("--replica {replica}: allowed: 0 to {} (the sweep has {} replicas)", sweep.replicas - 1, sweep.replicas);
     }
@@ -799,12 +811,7 @@ pub fn run_replica_on(
     if sweep.is_finished(&job) {
         return Ok(true);
     }
-    let resume = job.dir.join("checkpoint.json").exists();
-    if decomposition.is_root() && job.dir.join("summary.json").exists() {
-        runner::extend(&job.config, &job.dir, job.config.run.production)?;
-    }
-    let summary = runner::run_on(decomposition, &job.config, &job.dir, resume, None, &mut |_| {})?;
-    Ok(summary.is_some())
+    Ok(continue_job(&job, decomposition, None, &mut |_| {})?.is_some())
 }
 
 #[cfg(test)]
