@@ -65,28 +65,11 @@ mpirun --oversubscribe -np 3 "$bin" run --resume "$runs/two" --production 6 --qu
 grep -q '"steps": 700' "$runs/two/summary.json" || { echo "the run lengthened under mpirun did not reach 7 τ0"; exit 1; }
 # One sweep replica under mpirun (what `biofilm sweep --emit-slurm --tasks-per-point N` starts
 # with srun) gives the replica a one-process sweep gives.
-cat > "$runs/spec.toml" <<'SPEC'
-[sweep]
-replicas = 2
-seed = 3
-threads_per_run = 1
-[set]
-"box.length" = 12.0
-"bacteria.count" = 2
-"polymers.chains" = 8
-"polymers.length" = 20
-"run.equilibration" = 1.0
-"run.production" = 3.0
-"run.thermo_every" = 0.1
-"crosslinks.tau_g" = 0.5
-[grid]
-"bacteria.sticky_fraction" = [0.1, 0.6]
-SPEC
-"$bin" sweep "$runs/spec.toml" --out "$runs/sweep-ranks" --emit-slurm --tasks-per-point 2 > /dev/null
-mpirun --oversubscribe -np 2 "$bin" sweep "$runs/spec.toml" --out "$runs/sweep-ranks" --point 1 --replica 1 --quiet
-"$bin" sweep "$runs/spec.toml" --out "$runs/sweep-one" --point 1 --quiet --jobs 1 > /dev/null
-cmp <(cut -d, -f1,8,9 "$runs/sweep-one/runs/p0001-r01/timeseries.csv") \
-    <(cut -d, -f1,8,9 "$runs/sweep-ranks/runs/p0001-r01/timeseries.csv") \
+"$bin" sweep .ci/mpi/small-sweep.toml --out "$runs/sweep-ranks" --emit-slurm --tasks-per-point 2 > /dev/null
+mpirun --oversubscribe -np 2 "$bin" sweep .ci/mpi/small-sweep.toml --out "$runs/sweep-ranks" --point 1 --replica 0 --quiet
+"$bin" sweep .ci/mpi/small-sweep.toml --out "$runs/sweep-one" --point 1 --quiet --jobs 1 > /dev/null
+cmp <(cut -d, -f1,8,9 "$runs/sweep-one/runs/p0001-r00/timeseries.csv") \
+    <(cut -d, -f1,8,9 "$runs/sweep-ranks/runs/p0001-r00/timeseries.csv") \
     || { echo "a sweep replica under mpirun differs from the one-process sweep's"; exit 1; }
-grep -q '"ranks": 2' "$runs/sweep-ranks/runs/p0001-r01/version.json" || { echo "the replica did not run on 2 ranks"; exit 1; }
+grep -q '"ranks": 2' "$runs/sweep-ranks/runs/p0001-r00/version.json" || { echo "the replica did not run on 2 ranks"; exit 1; }
 echo "MPI checks passed"

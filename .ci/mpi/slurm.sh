@@ -11,45 +11,28 @@ runs=$(mktemp -d -p "$(pwd)/target")
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/one" --quiet > /dev/null
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/slurm" --emit-slurm --tasks 2
 name="biofilm-ci-mpi-$$"
-if ! timeout 300 sbatch --wait --job-name "$name" "$runs/slurm/run.slurm"; then
-    scancel --name "$name" || true
-    cat "$runs"/slurm/slurm-*.out || true
-    echo "the emitted MPI job failed or did not finish within 300 s"
-    exit 1
-fi
+# Submits the emitted script $1 and waits (at most 300 s); on failure shows its Slurm logs.
+submit() {
+    local dir
+    dir=$(dirname "$1")
+    if ! timeout 300 sbatch --wait --job-name "$name" "$1"; then
+        scancel --name "$name" || true
+        cat "$dir"/slurm-*.out || true
+        echo "$1 failed or did not finish within 300 s"
+        exit 1
+    fi
+}
+submit "$runs/slurm/run.slurm"
 grep -q '"ranks": 2' "$runs/slurm/version.json" || { echo "the Slurm job did not run on 2 MPI ranks"; exit 1; }
 cmp <(cut -d, -f1,8,9 "$runs/one/timeseries.csv") <(cut -d, -f1,8,9 "$runs/slurm/timeseries.csv") \
     || { echo "the run on 2 ranks under Slurm differs from the one-process run"; exit 1; }
-timeout 120 sbatch --wait --job-name "$name" "$runs/slurm/run.slurm"
+submit "$runs/slurm/run.slurm"
 grep -q "the run has finished" "$runs"/slurm/slurm-*.out || { echo "the resubmitted job did not see the run finished"; exit 1; }
-# A sweep emitted with --tasks-per-point 2 (one replica per point, so that an array task's 2
-# tasks fit the 2 cores): each replica runs on 2 MPI ranks and gives the one-process sweep's
-# samples of N_pp and N_pb.
-cat > "$runs/spec.toml" <<'SPEC'
-[sweep]
-replicas = 1
-seed = 3
-threads_per_run = 1
-[set]
-"box.length" = 12.0
-"bacteria.count" = 2
-"polymers.chains" = 8
-"polymers.length" = 20
-"run.equilibration" = 1.0
-"run.production" = 3.0
-"run.thermo_every" = 0.1
-"crosslinks.tau_g" = 0.5
-[grid]
-"bacteria.sticky_fraction" = [0.1, 0.6]
-SPEC
-"$bin" sweep "$runs/spec.toml" --out "$runs/sweep" --emit-slurm --tasks-per-point 2
-if ! timeout 300 sbatch --wait --job-name "$name" "$runs/sweep/sweep.slurm"; then
-    scancel --name "$name" || true
-    cat "$runs"/sweep/slurm-*.out || true
-    echo "the emitted MPI sweep failed or did not finish within 300 s"
-    exit 1
-fi
-"$bin" sweep "$runs/spec.toml" --out "$runs/sweep-one" --quiet --jobs 1 > /dev/null
+# A sweep emitted with --tasks-per-point 2 (.ci/mpi/small-sweep.toml): each replica runs on 2
+# MPI ranks and gives the one-process sweep's samples of N_pp and N_pb.
+"$bin" sweep .ci/mpi/small-sweep.toml --out "$runs/sweep" --emit-slurm --tasks-per-point 2
+submit "$runs/sweep/sweep.slurm"
+"$bin" sweep .ci/mpi/small-sweep.toml --out "$runs/sweep-one" --quiet --jobs 1 > /dev/null
 for run in p0000-r00 p0001-r00; do
     grep -q '"ranks": 2' "$runs/sweep/runs/$run/version.json" || { echo "sweep run $run did not run on 2 ranks"; exit 1; }
     cmp <(cut -d, -f1,8,9 "$runs/sweep-one/runs/$run/timeseries.csv") <(cut -d, -f1,8,9 "$runs/sweep/runs/$run/timeseries.csv") \
