@@ -51,6 +51,34 @@ pub struct SweepTally {
     pub random: Sym3,
 }
 
+/// Which of the neighbour list's pairs a sweep updates: all of them (one process), or on a
+/// rank of a decomposed run, whose storage holds its `n` owned particles first and then
+/// ghosts, the pairs of two owned particles or those of an owned particle and a ghost (swept
+/// at different stages, so that no two ranks update one particle at once:
+/// [`crate::domain::Decomposed`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepPart {
+    /// Every pair of the list.
+    All,
+    /// The pairs of two particles stored below `n`.
+    Inner(usize),
+    /// The pairs of one particle stored below `n` and one at or above it.
+    Crossing(usize),
+}
+
+impl SweepPart {
+    /// For the particle stored at `i`: `None` if none of its pairs is taken, else
+    /// `Some(below)`, taking a partner j exactly when (j < n) == below.
+    #[inline(always)]
+    fn rule(self, i: usize) -> Option<(usize, bool)> {
+        match self {
+            Self::All => Some((usize::MAX, true)),
+            Self::Inner(n) => (i < n).then_some((n, true)),
+            Self::Crossing(n) => Some((n, i >= n)),
+        }
+    }
+}
+
 /// Everything one sweep reads besides the velocities it updates.
 pub struct SweepInputs<'a> {
     /// The periodic box (with its Lees–Edwards state at the sweep's step).
@@ -89,10 +117,12 @@ impl Sweep {
         self.gamma.iter().any(|&g| g > 0.0)
     }
 
-    /// Updates `vel` pair by pair; returns the impulses' virial when `measure` (else zeros).
-    /// With `found`, the pairs within the cutoff that the pair kernel recorded at these
-    /// positions and this list ([`PairCache`]) are taken instead of searched for again; the
-    /// result is the same to the last bit.
+    /// Updates `vel` pair by pair over the pairs `part` selects; returns the impulses' virial
+    /// when `measure` (else zeros). With `found` (and `part` = [`SweepPart::All`]), the pairs
+    /// within the cutoff that the pair kernel recorded at these positions and this list
+    /// ([`PairCache`]) are taken instead of searched for again; the result is the same to the
+    /// last bit.
+    #[allow(clippy::too_many_arguments)]
     pub fn apply(
         &self,
         level: Simd,
@@ -101,12 +131,14 @@ impl Sweep {
         vel: &mut [[f64; 3]],
         measure: bool,
         found: Option<&PairCache>,
+        part: SweepPart,
     ) -> SweepTally {
         let n = inp.pos.len();
         assert!(inp.kind.len() == n && inp.tag.len() == n && vel.len() == n);
         assert_eq!(nl.positions_at_build().len(), n, "the neighbour list is out of date");
         assert!(inp.kind.iter().all(|&t| (t as usize) < self.n_types), "particle type out of range");
         if let Some(c) = found {
+            assert_eq!(part, SweepPart::All, "the pair cache holds every pair");
             assert_eq!(c.slabs.len(), nl.slabs().len(), "the pair cache is of another list");
             // The sweep trusts the recorded partners to lie in the slab or the next and below N:
             // the kernel found them in this list, built for this many particles.
@@ -120,12 +152,12 @@ impl Sweep {
             match (measure, avx2) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: AVX2 was detected on this CPU.
-                (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared, cached) },
+                (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared, cached, part) },
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: as above.
-                (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared, cached) },
-                (true, _) => self.slab::<true, false>(slab, nl, inp, &shared, cached),
-                (false, _) => self.slab::<false, false>(slab, nl, inp, &shared, cached),
+                (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared, cached, part) },
+                (true, _) => self.slab::<true, false>(slab, nl, inp, &shared, cached, part),
+                (false, _) => self.slab::<false, false>(slab, nl, inp, &shared, cached, part),
             }
         });
         let mut total = SweepTally::default();
@@ -147,12 +179,13 @@ impl Sweep {
         inp: &SweepInputs,
         shared: &SharedVelocities,
         cached: Option<&SlabPairs>,
+        part: SweepPart,
     ) -> SweepTally {
-        self.slab::<MEASURE, true>(slab, nl, inp, shared, cached)
+        self.slab::<MEASURE, true>(slab, nl, inp, shared, cached, part)
     }
 
-    /// One slab's pairs, particle by particle in cell order, each particle's pairs in list
-    /// order: (1) its partners within the cutoff, recorded by the pair kernel (`cached`) or
+    /// One slab's pairs (those `part` takes), particle by particle in cell order, each
+    /// particle's pairs in list order: (1) its partners within the cutoff, recorded by the pair kernel (`cached`) or
     /// found here (branch-free compaction, in batches of at least [`BATCH`] pairs), then per
     /// batch (2) their coefficients by type and noise keys, (3) each pair's decay c and noise
     /// amplitude, which depend on the geometry only (vectorised), (4) the noise, [`LANES`]
@@ -166,6 +199,7 @@ impl Sweep {
         inp: &SweepInputs,
         shared: &SharedVelocities,
         cached: Option<&SlabPairs>,
+        part: SweepPart,
     ) -> SweepTally {
         let mut tally = SweepTally::default();
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
@@ -202,6 +236,7 @@ impl Sweep {
                 let k = next;
                 next += 1;
                 let i = order[k] as usize;
+                let Some((n_below, below)) = part.rule(i) else { continue };
                 let pi = inp.pos[i];
                 let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
                 let start = m;
@@ -224,7 +259,7 @@ impl Sweep {
                                 *found.d[2].get_unchecked_mut(m) = d[2];
                                 *found.r2.get_unchecked_mut(m) = r2;
                                 *found.ux.get_unchecked_mut(m) = nz * u_shear;
-                                m += (r2 < rc2 && r2 > 0.0) as usize;
+                                m += (r2 < rc2 && r2 > 0.0 && ((j as usize) < n_below) == below) as usize;
                             }
                         }
                     };

@@ -29,7 +29,7 @@ use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{MAX_CELLS, NeighbourList, Top2};
 use crate::particles::NO_BODY;
-use crate::shardlow::{PairCache, Sweep, SweepInputs, SweepTally};
+use crate::shardlow::{PairCache, Sweep, SweepInputs, SweepPart, SweepTally};
 use crate::snapshot::SimulationState;
 use crate::system::System;
 use crate::tensor::Sym3;
@@ -255,7 +255,7 @@ fn pair_inputs<'a>(
 
 /// The particle types that hold free particles only (a type with no particle counts as free),
 /// or an error naming a type that holds both free particles and rigid-body beads.
-fn free_types(system: &System) -> Result<Vec<bool>, EngineError> {
+pub(crate) fn free_types(system: &System) -> Result<Vec<bool>, EngineError> {
     let n = system.types.len();
     let (mut free, mut rigid) = (vec![false; n], vec![false; n]);
     let p = &system.particles;
@@ -776,7 +776,7 @@ impl Simulation {
             dt: self.settings.dt,
         };
         let found = (reuse && self.found.holds(self.step, self.nl.rebuilds())).then_some(&self.found);
-        Some(sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure, found))
+        Some(sweep.apply(self.kernels.pair, &self.nl, &inputs, &mut p.vel, measure, found, SweepPart::All))
     }
 
     fn blow_up(&self, i: usize) -> EngineError {

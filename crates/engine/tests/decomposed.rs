@@ -154,8 +154,8 @@ fn momentum_is_conserved_across_migrations() {
 fn what_is_not_decomposed_is_refused() {
     let (sys, dpd) = FluidSpec::solvent(8.0, 1).build().unwrap();
     let errors = ThreadComm::run(2, |comm: &dyn Comm| {
-        let shardlow = Settings { integrator: Integrator::Shardlow, ..settings(1) };
-        let e1 = Decomposed::new(comm, &sys, dpd.clone(), shardlow, None, 0).err().unwrap().to_string();
+        let substeps = Settings { integrator: Integrator::ShardlowMidpoint, bond_substeps: 2, ..settings(1) };
+        let e1 = Decomposed::new(comm, &sys, dpd.clone(), substeps, None, 0).err().unwrap().to_string();
         let e2 = Decomposed::new(comm, &sys, dpd.clone(), settings(1), RankGrid::parse("1x1x3").ok(), 0)
             .err()
             .unwrap()
@@ -166,7 +166,7 @@ fn what_is_not_decomposed_is_refused() {
         (e1, e2, e3)
     });
     let (e1, e2, e3) = &errors[0];
-    assert!(e1.contains("integrator"), "{e1}");
+    assert!(e1.contains("bond_substeps"), "{e1}");
     assert!(e2.contains("ranks-grid") && e2.contains("(2)"), "{e2}");
     assert_eq!(*e3, [1, 1, 2]);
 }

@@ -33,9 +33,21 @@
 //! modulo Lx once per build) and their x velocity by ±γ̇ Lz, and a particle migrating across it
 //! is shifted as the global box's wrap would.
 //!
-//! What is decomposed today: free particles, rigid bodies, DPD pair forces, bonds and
-//! Lees–Edwards shear, under velocity Verlet. The Shardlow sweep and bond substeps are refused
-//! with an error naming the setting.
+//! The Shardlow sweeps (`shardlow`, `shardlow-midpoint`) update the velocities pair after pair,
+//! so no two ranks may update one particle at once. A rank first sweeps the pairs of two of
+//! its own particles (all ranks together); then, colour by colour of the rank grid
+//! ([`RankGrid::colour`]: ranks of one colour are never neighbours, and a domain is at least
+//! two cutoffs wide, so no particle lies within the cutoff of two of them), the ranks of that
+//! colour sweep the pairs of an owned particle and a ghost that they keep (those whose lower
+//! tag they own), the ghosts' velocity changes are sent back to their owners and the ghosts
+//! refreshed. Each pair is swept once, seeing its particles' current velocities, as in one
+//! process; only the order differs, which the splitting leaves free: runs are bit-identical for
+//! any thread count on a fixed grid and statistically the same across grids (not to round-off,
+//! unlike velocity Verlet's).
+//!
+//! What is decomposed today: free particles, rigid bodies, DPD pair forces, bonds, Lees–Edwards
+//! shear, under velocity Verlet and both Shardlow sweeps. Bond substeps are refused with an
+//! error naming the setting.
 
 use super::comm::Comm;
 use super::grid::RankGrid;
@@ -47,7 +59,8 @@ use crate::neighbour::{NeighbourList, Top2};
 use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
 use crate::rigid::RigidBody;
-use crate::simulation::{Integrator, Settings, Shear};
+use crate::shardlow::{Sweep, SweepInputs, SweepPart, SweepTally};
+use crate::simulation::{Integrator, Settings, Shear, free_types};
 use crate::snapshot::SimulationState;
 use crate::system::{ParticleType, System};
 use crate::tensor::Sym3;
@@ -105,6 +118,13 @@ pub struct Decomposed<'c> {
     n_tags: usize,
     dof: f64,
     dpd: DpdForce,
+    /// The pair force the kernel computes: `dpd`, less the thermostat of the pairs the sweep
+    /// takes.
+    kernel_dpd: DpdForce,
+    /// The thermostat sweep of the Shardlow integrators (none under velocity Verlet).
+    sweep: Option<Sweep>,
+    /// This rank's colour in the grid's colouring and the number of colours.
+    colour: (usize, usize),
     settings: Settings,
     /// Every bond of the system (each rank holds them all).
     bonds: Bonds,
@@ -243,16 +263,13 @@ impl<'c> Decomposed<'c> {
     ) -> Result<Self, EngineError> {
         settings.validate()?;
         let refuse = |field: &str, value: String, allowed: &str| Err(EngineError::invalid(field, value, allowed));
-        if settings.integrator != Integrator::VelocityVerlet {
-            return refuse(
-                "integrator",
-                format!("{:?}", settings.integrator),
-                "velocity-verlet on several ranks (the Shardlow sweeps run pair after pair in one process; \
-                 on ranks use run.integrator = \"velocity-verlet\" with run.dt = 0.01 and run.bond_substeps = 1)",
-            );
-        }
         if settings.bond_substeps != 1 {
-            return refuse("bond_substeps", settings.bond_substeps.to_string(), "1 on several ranks");
+            return refuse(
+                "bond_substeps",
+                settings.bond_substeps.to_string(),
+                "1 on several ranks (bond substeps run in one process only; at dt = 0.04 with stiff \
+                 crosslinks run in one process, or on ranks with run.dt = 0.01 and run.bond_substeps = 1)",
+            );
         }
         if settings.lambda != 0.5 {
             return refuse("lambda", settings.lambda.to_string(), "0.5 on several ranks");
@@ -308,6 +325,15 @@ impl<'c> Decomposed<'c> {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(settings.threads).build().map_err(|e| {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
         })?;
+        let (kernel_dpd, sweep) = match settings.integrator {
+            Integrator::VelocityVerlet => (dpd.clone(), None),
+            Integrator::Shardlow | Integrator::ShardlowMidpoint => {
+                let (forces, gamma) = dpd.split_thermostat(&free_types(system)?);
+                let masses: Vec<f64> = system.types.iter().map(|t| t.mass).collect();
+                let sweep = Sweep::new(gamma, &masses, dpd.cutoff(), dpd.kt());
+                (forces, sweep.is_active().then_some(sweep))
+            }
+        };
         // The owned particles, wrapped into the global box and moved into the local frame.
         let mut particles = Particles::default();
         let src = &system.particles;
@@ -335,6 +361,9 @@ impl<'c> Decomposed<'c> {
             dof: degrees_of_freedom(system),
             nl: NeighbourList::new(&local, dpd.cutoff(), settings.skin),
             dpd,
+            kernel_dpd,
+            sweep,
+            colour: grid.colour(comm.rank()),
             settings,
             bonds: system.bonds.clone(),
             local_bonds: Bonds::default(),
@@ -510,38 +539,40 @@ impl<'c> Decomposed<'c> {
         Ok(())
     }
 
-    /// Advances one velocity-Verlet step on every rank (all ranks call it together).
+    /// Advances one step on every rank (all ranks call it together): velocity Verlet, with the
+    /// thermostat sweep first under `shardlow`, or between two half drifts under
+    /// `shardlow-midpoint` (the order of [`crate::Simulation`]'s steps).
     pub fn advance(&mut self, measure: bool) -> Result<(), EngineError> {
         let dt = self.settings.dt;
         let h = 0.5 * dt;
-        let range = self.ghost;
-        // 1. Half kick and drift of the owned free particles and of every body; the largest
-        // displacements since the build and the first particle (by tag) to jump farther than
-        // cutoff + skin.
-        let n = self.n_free;
-        // Displacements are measured against the affine flow of the strain since the build.
+        let midpoint = self.settings.integrator == Integrator::ShardlowMidpoint;
+        // 0. The sweep at the positions and velocities of step n (shardlow).
+        let mut swept = if self.settings.integrator == Integrator::Shardlow {
+            self.sweep_stages(measure)
+        } else {
+            SweepTally::default()
+        };
         let strain_next = self.settings.shear.at((self.step + 1) as f64 * dt).0;
-        let dg = if self.settings.shear == Shear::None { 0.0 } else { strain_next - self.strain_at_build };
-        let (half_lz, z0) = (0.5 * self.global.lengths()[2], self.origin[2]);
-        let affine = |r: &[f64; 3], q: &[f64; 3]| [r[0] - q[0] - dg * (q[2] + z0 - half_lz), r[1] - q[1], r[2] - q[2]];
-        let p = &mut self.particles;
-        let at_build = self.nl.positions_at_build();
-        let inv_mass = &self.inv_mass;
-        let (mut top, mut bad) = (Top2([0.0; 2]), u32::MAX);
-        for i in 0..n {
-            let im = h * inv_mass[p.kind[i] as usize];
-            let mut d2 = 0.0;
-            for k in 0..3 {
-                p.vel[i][k] += im * p.force[i][k];
-                let d = dt * p.vel[i][k];
-                p.pos[i][k] += d;
-                d2 += d * d;
+        // 1. Half kick and drift of the owned free particles (a half drift with the midpoint
+        // sweep, which then runs at the half-step positions and strain, the ghosts and the
+        // list brought there first).
+        if midpoint {
+            let mid = self.settings.shear.at((self.step as f64 + 0.5) * dt);
+            let (top, bad) = self.kick_drift(h, h, self.strain_gain(mid.0));
+            self.set_strain(mid);
+            let top = self.agree_motion(top, bad)?;
+            let slack = 0.5 * self.ghost * self.strain_gain(mid.0).abs();
+            if top.exceeds(self.settings.skin - slack) {
+                self.rebuild()?;
             }
-            if d2.is_nan() || d2 >= range * range {
-                bad = bad.min(p.tag[i]);
-            }
-            top = top.with(affine(&p.pos[i], &at_build[i]));
+            // (The sweep refreshes the ghosts itself before it reads them.)
+            swept = self.sweep_stages(measure);
         }
+        let (kick, drift) = if midpoint { (0.0, h) } else { (h, dt) };
+        let dg = self.strain_gain(strain_next);
+        let (mut top, mut bad) = self.kick_drift(kick, drift, dg);
+        // 2. The bodies, and the beads this rank holds placed at the new step.
+        let range = self.ghost;
         for b in &mut self.bodies {
             b.kick(h);
             b.drift(dt);
@@ -551,30 +582,17 @@ impl<'c> Decomposed<'c> {
             }
         }
         if self.settings.shear != Shear::None {
-            let (strain, rate) = self.settings.shear.at((self.step + 1) as f64 * dt);
-            self.global.set_shear(strain, rate);
-            if !self.cut[2] {
-                self.local.set_shear(strain, rate);
-            }
-            self.strain = strain;
+            self.set_strain(self.settings.shear.at((self.step + 1) as f64 * dt));
         }
         self.place_beads();
+        let affine = self.affine(dg);
         let p = &self.particles;
         let at_build = self.nl.positions_at_build();
         for i in self.n_free..self.n_owned {
             top = top.with(affine(&p.pos[i], &at_build[i]));
         }
-        let all = self.comm.all_gather(&[top.0[0], top.0[1], bad as f64]);
-        let bad = all.iter().map(|v| v[2] as u32).min().unwrap_or(u32::MAX);
-        if bad != u32::MAX {
-            return Err(EngineError::BlowUp {
-                step: self.step,
-                tag: bad,
-                what: format!("moved more than cutoff + skin = {range} rc in one step"),
-            });
-        }
-        let top = all.iter().fold(Top2([0.0; 2]), |t, v| t.merge(Top2([v[0], v[1]])));
-        // 2. Neighbours: a rebuild with migration, or the ghosts' new positions.
+        let top = self.agree_motion(top, bad)?;
+        // 3. Neighbours: a rebuild with migration, or the ghosts' new positions.
         let slack = 0.5 * range * dg.abs();
         // Changed bonds change the domains' shares of them and the exclusions (every rank
         // changed them alike, so all agree).
@@ -584,9 +602,13 @@ impl<'c> Decomposed<'c> {
         } else {
             self.update_ghosts();
         }
-        // 3. Forces at the new step, and the second half kick.
+        // 4. Forces at the new step, and the second half kick.
         self.step += 1;
         self.compute_forces(measure);
+        if measure {
+            self.tally.0.dissipative += swept.dissipative;
+            self.tally.0.random += swept.random;
+        }
         let p = &mut self.particles;
         for i in 0..self.n_free {
             let im = h * self.inv_mass[p.kind[i] as usize];
@@ -599,6 +621,127 @@ impl<'c> Decomposed<'c> {
         }
         self.place_beads();
         Ok(())
+    }
+
+    /// The strain from the last build to `strain` (0 without shear).
+    fn strain_gain(&self, strain: f64) -> f64 {
+        if self.settings.shear == Shear::None { 0.0 } else { strain - self.strain_at_build }
+    }
+
+    /// Sets the Lees–Edwards state (strain, rate) of the global box, and of the local one when
+    /// it carries the shear (z not cut).
+    fn set_strain(&mut self, (strain, rate): (f64, f64)) {
+        if self.settings.shear == Shear::None {
+            return;
+        }
+        self.global.set_shear(strain, rate);
+        if !self.cut[2] {
+            self.local.set_shear(strain, rate);
+        }
+        self.strain = strain;
+    }
+
+    /// A particle's displacement since the build (local position `r`, then `q`) less the
+    /// affine flow of the strain `dg` gained since.
+    fn affine(&self, dg: f64) -> impl Fn(&[f64; 3], &[f64; 3]) -> [f64; 3] + use<> {
+        let (half_lz, z0) = (0.5 * self.global.lengths()[2], self.origin[2]);
+        move |r, q| [r[0] - q[0] - dg * (q[2] + z0 - half_lz), r[1] - q[1], r[2] - q[2]]
+    }
+
+    /// Kicks the owned free particles by their forces for a time `kick` and drifts them for
+    /// `drift`; returns the two largest displacements since the build (less the affine flow
+    /// of the strain `dg`) and the lowest tag of a particle that moved farther than cutoff +
+    /// skin in the drift (`u32::MAX` if none).
+    fn kick_drift(&mut self, kick: f64, drift: f64, dg: f64) -> (Top2, u32) {
+        let range = self.ghost;
+        let affine = self.affine(dg);
+        let p = &mut self.particles;
+        let at_build = self.nl.positions_at_build();
+        let (mut top, mut bad) = (Top2([0.0; 2]), u32::MAX);
+        for i in 0..self.n_free {
+            let im = kick * self.inv_mass[p.kind[i] as usize];
+            let mut d2 = 0.0;
+            for k in 0..3 {
+                p.vel[i][k] += im * p.force[i][k];
+                let d = drift * p.vel[i][k];
+                p.pos[i][k] += d;
+                d2 += d * d;
+            }
+            if d2.is_nan() || d2 >= range * range {
+                bad = bad.min(p.tag[i]);
+            }
+            top = top.with(affine(&p.pos[i], &at_build[i]));
+        }
+        (top, bad)
+    }
+
+    /// The largest displacements over all ranks, or on every rank the error of a particle
+    /// (the lowest tag over the ranks' `bad`) that moved too far (collective).
+    fn agree_motion(&self, top: Top2, bad: u32) -> Result<Top2, EngineError> {
+        let all = self.comm.all_gather(&[top.0[0], top.0[1], bad as f64]);
+        let bad = all.iter().map(|v| v[2] as u32).min().unwrap_or(u32::MAX);
+        if bad != u32::MAX {
+            return Err(EngineError::BlowUp {
+                step: self.step,
+                tag: bad,
+                what: format!("moved more than cutoff + skin = {} rc in one step", self.ghost),
+            });
+        }
+        Ok(all.iter().fold(Top2([0.0; 2]), |t, v| t.merge(Top2([v[0], v[1]]))))
+    }
+
+    /// The thermostat sweep in stages (see the module docs), on every rank together: the pairs
+    /// of two owned particles; then the ghosts' positions and velocities refreshed; then for
+    /// each colour of the grid, the crossing pairs of that colour's ranks, the ghosts' velocity
+    /// changes added to their owners' and (but after the last) the ghosts refreshed. Expects
+    /// the owned particles' positions of the sweep's step, not the ghosts'; returns this rank's
+    /// share of the impulses' virial when `measure`.
+    fn sweep_stages(&mut self, measure: bool) -> SweepTally {
+        let mut tally = SweepTally::default();
+        let n_owned = self.n_owned;
+        let ghosts = n_owned..self.passes.last().map_or(n_owned, |p| p.recv.end);
+        let (colour, colours) = self.colour;
+        let level = self.kernels.pair;
+        let mut stage = |sim: &mut Self, part: SweepPart| {
+            let Some(sweep) = &sim.sweep else { return };
+            let p = &mut sim.particles;
+            let inputs = SweepInputs {
+                bx: &sim.local,
+                pos: &p.pos,
+                kind: &p.kind,
+                tag: &p.tag,
+                step: sim.step,
+                seed: sim.settings.seed,
+                dt: sim.settings.dt,
+            };
+            let (nl, vel) = (&sim.nl, &mut p.vel);
+            let t = sim.pool.install(|| sweep.apply(level, nl, &inputs, vel, measure, None, part));
+            tally.dissipative += t.dissipative;
+            tally.random += t.random;
+        };
+        stage(self, SweepPart::Inner(n_owned));
+        if self.passes.is_empty() {
+            return tally;
+        }
+        self.update_ghosts();
+        if self.sweep.is_none() {
+            return tally;
+        }
+        for c in 0..colours {
+            let before: Vec<[f64; 3]> = self.particles.vel[ghosts.clone()].to_vec();
+            if c == colour {
+                stage(self, SweepPart::Crossing(n_owned));
+            }
+            // The ghosts now hold what the stage added to them (zero on the other ranks).
+            for (v, b) in self.particles.vel[ghosts.clone()].iter_mut().zip(&before) {
+                *v = std::array::from_fn(|k| v[k] - b[k]);
+            }
+            self.return_ghost_sums(|p| &mut p.vel);
+            if c + 1 < colours {
+                self.update_ghosts();
+            }
+        }
+        tally
     }
 
     /// How far the image `image` of the box lies: (nx Lx + nz γ Lz, ny Ly, nz Lz), with the
@@ -639,11 +782,11 @@ impl<'c> Decomposed<'c> {
         force.iter_mut().for_each(|f| *f = [0.0; 3]);
         let inputs = local_pair_inputs(&self.local, p, &self.settings, self.step);
         let (pair, bonds) = pool.install(|| {
-            let pair = self.dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
+            let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
             (pair, self.local_bonds.compute(&self.local, p, &mut force))
         });
         p.force = force;
-        self.return_ghost_forces();
+        self.return_ghost_sums(|p| &mut p.force);
         let rigid = self.gather_body_forces();
         if measure {
             self.tally = (pair, bonds, rigid);
@@ -681,14 +824,19 @@ impl<'c> Decomposed<'c> {
         virial
     }
 
-    /// The observables of the last measured step, summed over ranks in a fixed order.
+    /// The observables of the last measured step, summed over ranks in a fixed order. Under
+    /// `shardlow-midpoint` the kinetic part is that of the half-step velocities, as in one
+    /// process ([`crate::thermo::kinetic_tensor_kicked`]).
     pub fn thermo(&self) -> Thermo {
         let p = &self.particles;
         let mut kin = Sym3::default();
         let bx = &self.global;
         let peculiar = |v: [f64; 3], z: f64| [v[0] - bx.streaming_velocity(z), v[1], v[2]];
+        let h = if self.settings.integrator == Integrator::ShardlowMidpoint { 0.5 * self.settings.dt } else { 0.0 };
         for i in 0..self.n_free {
-            kin.add_outer(peculiar(p.vel[i], p.pos[i][2] + self.origin[2]), self.types[p.kind[i] as usize].mass);
+            let m = self.types[p.kind[i] as usize].mass;
+            let v: [f64; 3] = std::array::from_fn(|k| p.vel[i][k] + h / m * p.force[i][k]);
+            kin.add_outer(peculiar(v, p.pos[i][2] + self.origin[2] + h * v[2]), m);
         }
         // The bodies (the same on every rank) count on rank 0.
         let mut rotational = 0.0;
@@ -889,7 +1037,7 @@ impl<'c> Decomposed<'c> {
         let p = &self.particles;
         let mut scratch = vec![[0.0; 3]; p.len()];
         let inputs = local_pair_inputs(&self.local, p, &self.settings, self.step);
-        let (dpd, nl, pool) = (&self.dpd, &self.nl, &self.pool);
+        let (dpd, nl, pool) = (&self.kernel_dpd, &self.nl, &self.pool);
         let pair_s: Vec<(Simd, f64)> = cpu::available()
             .into_iter()
             .map(|level| {
@@ -1162,17 +1310,17 @@ impl<'c> Decomposed<'c> {
         }
     }
 
-    /// Sends the forces computed on ghosts back along the passes, last pass first, and adds
-    /// them to the particles they copy.
-    fn return_ghost_forces(&mut self) {
+    /// Sends what the ghosts hold in `field` (their forces, or the sweep's velocity changes)
+    /// back along the passes, last pass first, and adds it to the particles they copy.
+    fn return_ghost_sums(&mut self, field: fn(&mut Particles) -> &mut Vec<[f64; 3]>) {
         for pass in self.passes.iter().rev() {
-            let p = &self.particles;
-            let data: Vec<f64> = pass.recv.clone().flat_map(|k| p.force[k]).collect();
+            let values = field(&mut self.particles);
+            let data: Vec<f64> = pass.recv.clone().flat_map(|k| values[k]).collect();
             let got = self.comm.exchange(pass.from, &data, pass.to);
-            let p = &mut self.particles;
+            let values = field(&mut self.particles);
             for (&i, f) in pass.send.iter().zip(got.chunks_exact(3)) {
                 for k in 0..3 {
-                    p.force[i as usize][k] += f[k];
+                    values[i as usize][k] += f[k];
                 }
             }
         }

@@ -114,6 +114,29 @@ impl RankGrid {
         self.rank_of(c)
     }
 
+    /// A colouring of the grid in which no two ranks of one colour are neighbours, across
+    /// faces, edges or corners, periodically: `rank`'s colour and the number of colours. Along
+    /// each axis the coordinates alternate between two colours (three when the count is odd
+    /// and above 1, the last coordinate taking the third); an uncut axis has one. A stage of
+    /// work that ranks of one colour run at once on their own particles and on their ghosts
+    /// (which lie within a domain's width of theirs) touches no particle twice.
+    pub fn colour(&self, rank: usize) -> (usize, usize) {
+        let c = self.coords(rank);
+        let (mut colour, mut count) = (0, 1);
+        for k in (0..3).rev() {
+            let p = self.dims[k];
+            let (ck, n) = match p {
+                1 => (0, 1),
+                _ if p.is_multiple_of(2) => (c[k] % 2, 2),
+                _ if c[k] == p - 1 => (2, 3),
+                _ => (c[k] % 2, 3),
+            };
+            colour = colour * n + ck;
+            count *= n;
+        }
+        (colour, count)
+    }
+
     /// The domain coordinate along `axis` that owns the wrapped coordinate `x` of a box edge
     /// `length`.
     #[inline]
@@ -162,6 +185,31 @@ mod tests {
         assert!(e.contains("`ranks`") && e.contains("2.600"), "{e}");
         let e = RankGrid::parse("5x1x1").unwrap().check([10.0; 3], g).unwrap_err().to_string();
         assert!(e.contains("along x") && e.contains("at most 3"), "{e}");
+    }
+
+    #[test]
+    fn no_two_neighbours_share_a_colour() {
+        for dims in [[1, 1, 1], [2, 1, 1], [3, 1, 1], [1, 2, 2], [4, 3, 5], [2, 2, 2], [5, 1, 7]] {
+            let grid = RankGrid { dims };
+            let (_, count) = grid.colour(0);
+            let mut used = vec![false; count];
+            for r in 0..grid.ranks() {
+                let (c, n) = grid.colour(r);
+                assert_eq!(n, count);
+                used[c] = true;
+                let me = grid.coords(r);
+                // Every rank within one step along each axis (26 neighbours, periodic).
+                for d in 0..27usize {
+                    let step = [d % 3, (d / 3) % 3, d / 9];
+                    let other: [usize; 3] = std::array::from_fn(|k| (me[k] + dims[k] + step[k] - 1) % dims[k]);
+                    let o = grid.rank_of(other);
+                    if o != r {
+                        assert_ne!(grid.colour(o).0, c, "{dims:?}: ranks {r} and {o} are neighbours");
+                    }
+                }
+            }
+            assert!(used.iter().all(|&u| u), "{dims:?}: a colour with no rank");
+        }
     }
 
     #[test]
