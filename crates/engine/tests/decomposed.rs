@@ -11,13 +11,14 @@
 //! - Over 40 τ0 (trajectories parted), T and P on 3 ranks within errors of one process.
 //! - For a fixed grid, bit-identical on one and two threads per rank.
 //! - Momentum is conserved to round-off across migrations.
-//! - What is not decomposed yet is refused with an error naming the setting.
+//! - What is not decomposed (a lagged dissipative velocity, λ ≠ ½) is refused with an error
+//!   naming the setting; the Shardlow sweeps and bond substeps are in `decomposed_integrators.rs`.
 
 mod common;
 
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;
-use biofilm_engine::{DpdForce, Integrator, Particles, Settings, Simulation, SimulationState, System};
+use biofilm_engine::{DpdForce, Particles, Settings, Simulation, SimulationState, System};
 
 /// A fluid settled for 1 τ0 in one process, with its pair force and the step reached.
 fn settled(spec: FluidSpec) -> (System, DpdForce, u64) {
@@ -154,8 +155,8 @@ fn momentum_is_conserved_across_migrations() {
 fn what_is_not_decomposed_is_refused() {
     let (sys, dpd) = FluidSpec::solvent(8.0, 1).build().unwrap();
     let errors = ThreadComm::run(2, |comm: &dyn Comm| {
-        let substeps = Settings { integrator: Integrator::ShardlowMidpoint, bond_substeps: 2, ..settings(1) };
-        let e1 = Decomposed::new(comm, &sys, dpd.clone(), substeps, None, 0).err().unwrap().to_string();
+        let lagged = Settings { lambda: 0.65, ..settings(1) };
+        let e1 = Decomposed::new(comm, &sys, dpd.clone(), lagged, None, 0).err().unwrap().to_string();
         let e2 = Decomposed::new(comm, &sys, dpd.clone(), settings(1), RankGrid::parse("1x1x3").ok(), 0)
             .err()
             .unwrap()
@@ -166,7 +167,7 @@ fn what_is_not_decomposed_is_refused() {
         (e1, e2, e3)
     });
     let (e1, e2, e3) = &errors[0];
-    assert!(e1.contains("bond_substeps"), "{e1}");
+    assert!(e1.contains("lambda"), "{e1}");
     assert!(e2.contains("ranks-grid") && e2.contains("(2)"), "{e2}");
     assert_eq!(*e3, [1, 1, 2]);
 }

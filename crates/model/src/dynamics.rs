@@ -36,6 +36,8 @@ impl Decomposition<'_> {
 }
 
 /// The dynamics of a biofilm: one process's simulation, or this rank's part of a decomposed one.
+// One value per run, never moved in a loop: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum Dynamics<'c> {
     /// The whole system in this process.
     One(Simulation),

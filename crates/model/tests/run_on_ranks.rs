@@ -92,3 +92,33 @@ fn a_run_on_ranks_writes_what_one_process_writes_and_resumes_on_other_ranks() {
     same_run(&one, &moved);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The accurate integration (`shardlow-midpoint`, bond substeps) on ranks: on 2 ranks, the
+/// same files bit for bit with one and two threads per rank, and a run killed after its first
+/// checkpoint and resumed on 2 ranks writes the uninterrupted run's files byte for byte.
+#[test]
+fn the_midpoint_sweep_with_substeps_on_ranks_reproduces_and_resumes() {
+    let dir = common::fresh("midpoint-on-ranks");
+    let mut c = config();
+    c.run.integrator = biofilm_engine::Integrator::ShardlowMidpoint;
+    c.run.dt = 0.025;
+    c.run.bond_substeps = 4;
+    c.run.skin = 0.45;
+    let (two, threads, moved) = (dir.join("two"), dir.join("two-threads2"), dir.join("killed"));
+    let summary = on_ranks(2, &c, &two, false, None).expect("rank 0 finished");
+    assert!(summary.events_created > 20, "the kinetics was active: {} crosslinks made", summary.events_created);
+    let mut c2 = c.clone();
+    c2.run.threads = 2;
+    on_ranks(2, &c2, &threads, false, None).expect("rank 0 finished");
+    // Killed 0.7 τ0 after the checkpoint at 2 τ0.
+    assert!(on_ranks(2, &c, &moved, false, Some(108)).is_none());
+    assert!(moved.join("checkpoint.json").exists() && !moved.join("summary.json").exists());
+    on_ranks(2, &c, &moved, true, None).expect("rank 0 finished");
+    for other in [&threads, &moved] {
+        for f in ["timeseries.csv", "events.csv", "trajectory.gsd"] {
+            let (a, b) = (std::fs::read(two.join(f)).unwrap(), std::fs::read(other.join(f)).unwrap());
+            assert!(a == b, "{}: {f} differs from the 2-rank run's", other.display());
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -45,9 +45,11 @@
 //! any thread count on a fixed grid and statistically the same across grids (not to round-off,
 //! unlike velocity Verlet's).
 //!
-//! What is decomposed today: free particles, rigid bodies, DPD pair forces, bonds, Lees–Edwards
-//! shear, under velocity Verlet and both Shardlow sweeps. Bond substeps are refused with an
-//! error naming the setting.
+//! With bond substeps (r-RESPA), each substep refreshes the ghosts, computes the bonds this
+//! rank keeps, returns the ghosts' shares and sums the bodies' bond forces over the ranks.
+//!
+//! What is decomposed: free particles, rigid bodies, DPD pair forces, bonds, Lees–Edwards
+//! shear, under velocity Verlet and both Shardlow sweeps, with or without bond substeps.
 
 use super::comm::Comm;
 use super::grid::RankGrid;
@@ -183,11 +185,11 @@ impl<'c> Decomposed<'c> {
         settings: Settings,
         grid: Option<RankGrid>,
     ) -> Result<Self, EngineError> {
-        if state.bond_substeps != 1 {
+        if state.bond_substeps != settings.bond_substeps {
             return Err(EngineError::invalid(
                 "bond_substeps",
-                state.bond_substeps,
-                "a state of a run without bond substeps on several ranks",
+                settings.bond_substeps,
+                format!("the checkpoint's {} (its forces were saved for that integration)", state.bond_substeps),
             ));
         }
         let (step, rebuilds) = (state.step, state.rebuilds);
@@ -222,7 +224,7 @@ impl<'c> Decomposed<'c> {
             step: self.step,
             rebuilds: self.nl.rebuilds(),
             shear: self.settings.shear,
-            bond_substeps: 1,
+            bond_substeps: self.settings.bond_substeps,
         })
     }
 
@@ -263,14 +265,6 @@ impl<'c> Decomposed<'c> {
     ) -> Result<Self, EngineError> {
         settings.validate()?;
         let refuse = |field: &str, value: String, allowed: &str| Err(EngineError::invalid(field, value, allowed));
-        if settings.bond_substeps != 1 {
-            return refuse(
-                "bond_substeps",
-                settings.bond_substeps.to_string(),
-                "1 on several ranks (bond substeps run in one process only; at dt = 0.04 with stiff \
-                 crosslinks run in one process, or on ranks with run.dt = 0.01 and run.bond_substeps = 1)",
-            );
-        }
         if settings.lambda != 0.5 {
             return refuse("lambda", settings.lambda.to_string(), "0.5 on several ranks");
         }
@@ -541,11 +535,14 @@ impl<'c> Decomposed<'c> {
 
     /// Advances one step on every rank (all ranks call it together): velocity Verlet, with the
     /// thermostat sweep first under `shardlow`, or between two half drifts under
-    /// `shardlow-midpoint` (the order of [`crate::Simulation`]'s steps).
+    /// `shardlow-midpoint`, and with `bond_substeps` = n the bonds integrated on n substeps
+    /// inside the step (n/2 on each side of the midpoint sweep): the order of
+    /// [`crate::Simulation`]'s steps.
     pub fn advance(&mut self, measure: bool) -> Result<(), EngineError> {
         let dt = self.settings.dt;
         let h = 0.5 * dt;
         let midpoint = self.settings.integrator == Integrator::ShardlowMidpoint;
+        let n = self.settings.bond_substeps;
         // 0. The sweep at the positions and velocities of step n (shardlow).
         let mut swept = if self.settings.integrator == Integrator::Shardlow {
             self.sweep_stages(measure)
@@ -553,29 +550,43 @@ impl<'c> Decomposed<'c> {
             SweepTally::default()
         };
         let strain_next = self.settings.shear.at((self.step + 1) as f64 * dt).0;
-        // 1. Half kick and drift of the owned free particles (a half drift with the midpoint
-        // sweep, which then runs at the half-step positions and strain, the ghosts and the
-        // list brought there first).
+        let mid = self.settings.shear.at((self.step as f64 + 0.5) * dt);
+        // 1. Half kick and drift of the owned free particles (with substeps: the half kick by
+        // the pair forces, and the substeps), all the way or with the midpoint sweep to the
+        // half step, where the sweep runs at the half-step positions and strain, the list
+        // rebuilt first if they moved past the skin.
+        let first_end = if midpoint { mid.0 } else { strain_next };
+        let halves = if midpoint { 2 } else { 1 };
+        let (mut top, mut bad) = if n > 1 {
+            for b in &mut self.bodies {
+                b.kick(h);
+            }
+            let (_, kicked) = self.kick_drift(h, 0.0, 0.0);
+            let (top, bad) = self.bond_substeps(0, n / halves, self.strain_gain(first_end));
+            (top, bad.min(kicked))
+        } else {
+            self.kick_drift(h, if midpoint { h } else { dt }, self.strain_gain(first_end))
+        };
         if midpoint {
-            let mid = self.settings.shear.at((self.step as f64 + 0.5) * dt);
-            let (top, bad) = self.kick_drift(h, h, self.strain_gain(mid.0));
             self.set_strain(mid);
-            let top = self.agree_motion(top, bad)?;
+            let reached = self.agree_motion(top, bad)?;
             let slack = 0.5 * self.ghost * self.strain_gain(mid.0).abs();
-            if top.exceeds(self.settings.skin - slack) {
+            if reached.exceeds(self.settings.skin - slack) {
                 self.rebuild()?;
             }
             // (The sweep refreshes the ghosts itself before it reads them.)
             swept = self.sweep_stages(measure);
+            let dg = self.strain_gain(strain_next);
+            (top, bad) = if n > 1 { self.bond_substeps(n / 2, n / 2, dg) } else { self.kick_drift(0.0, h, dg) };
         }
-        let (kick, drift) = if midpoint { (0.0, h) } else { (h, dt) };
         let dg = self.strain_gain(strain_next);
-        let (mut top, mut bad) = self.kick_drift(kick, drift, dg);
         // 2. The bodies, and the beads this rank holds placed at the new step.
         let range = self.ghost;
         for b in &mut self.bodies {
-            b.kick(h);
-            b.drift(dt);
+            if n == 1 {
+                b.kick(h);
+                b.drift(dt);
+            }
             let d2: f64 = b.vel.iter().map(|v| (v * dt).powi(2)).sum();
             if d2.is_nan() || d2 >= range * range {
                 bad = bad.min(b.members[0]);
@@ -621,6 +632,98 @@ impl<'c> Decomposed<'c> {
         }
         self.place_beads();
         Ok(())
+    }
+
+    /// r-RESPA's inner loop on ranks ([`Settings::bond_substeps`] = n): the velocity-Verlet
+    /// substeps `from..from + count` of dt/n under the bond forces alone, as in one process.
+    /// The owned free particles without bonds drift those substeps' time in one pass; those
+    /// with bonds and the bodies take the substeps, the ghosts refreshed and the bond forces
+    /// on ghosts and bead copies brought together at each (collective). Returns the two
+    /// largest displacements since the build (less the affine flow of the strain `dg`) and the
+    /// lowest tag that jumped too far (`u32::MAX` if none).
+    fn bond_substeps(&mut self, from: u32, count: u32, dg: f64) -> (Top2, u32) {
+        let n = self.settings.bond_substeps;
+        let dt = self.settings.dt;
+        let (delta, range) = (dt / n as f64, self.ghost);
+        let hd = 0.5 * delta;
+        let p = &mut self.particles;
+        let bonds = &self.bonds;
+        let movers: Vec<usize> = (0..self.n_free).filter(|&i| bonds.count_of(p.tag[i]) > 0).collect();
+        let mut bad = u32::MAX;
+        let span = delta * count as f64;
+        let mut moving = vec![false; self.n_free];
+        for &i in &movers {
+            moving[i] = true;
+        }
+        for i in (0..self.n_free).filter(|&i| !moving[i]) {
+            let mut d2 = 0.0;
+            for k in 0..3 {
+                let d = span * p.vel[i][k];
+                p.pos[i][k] += d;
+                d2 += d * d;
+            }
+            if d2.is_nan() || d2 >= range * range {
+                bad = bad.min(p.tag[i]);
+            }
+        }
+        let (mut fast, mut body_ft) = self.bond_forces();
+        let inv_mass = self.inv_mass.clone();
+        let kick = |p: &mut Particles, fast: &[[f64; 3]]| {
+            for &i in &movers {
+                let im = hd * inv_mass[p.kind[i] as usize];
+                for c in 0..3 {
+                    p.vel[i][c] += im * fast[i][c];
+                }
+            }
+        };
+        for k in from..from + count {
+            let p = &mut self.particles;
+            kick(p, &fast);
+            for &i in &movers {
+                let mut d2 = 0.0;
+                for c in 0..3 {
+                    p.pos[i][c] += delta * p.vel[i][c];
+                    d2 += (dt * p.vel[i][c]).powi(2);
+                }
+                if d2.is_nan() || d2 >= range * range {
+                    bad = bad.min(p.tag[i]);
+                }
+            }
+            for (b, ft) in self.bodies.iter_mut().zip(body_ft.chunks_exact(6)) {
+                b.kick_with(hd, [ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
+                b.drift(delta);
+            }
+            if self.settings.shear != Shear::None {
+                self.set_strain(self.settings.shear.at((self.step as f64 + (k + 1) as f64 / n as f64) * dt));
+            }
+            self.place_beads();
+            self.update_ghosts();
+            (fast, body_ft) = self.bond_forces();
+            kick(&mut self.particles, &fast);
+            for (b, ft) in self.bodies.iter_mut().zip(body_ft.chunks_exact(6)) {
+                b.kick_with(hd, [ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
+            }
+            self.place_beads();
+        }
+        let affine = self.affine(dg);
+        let p = &self.particles;
+        let at_build = self.nl.positions_at_build();
+        let top = (0..self.n_free).fold(Top2([0.0; 2]), |t, i| t.with(affine(&p.pos[i], &at_build[i])));
+        (top, bad)
+    }
+
+    /// The bond forces at the current positions (the ghosts' current): on every particle this
+    /// rank stores, the ghosts' shares added to their owners', and each body's bond force and
+    /// torque (six values per body) summed over the ranks (collective).
+    fn bond_forces(&mut self) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let p = &self.particles;
+        let mut fast = vec![[0.0; 3]; p.len()];
+        let (bonds, local) = (&self.local_bonds, &self.local);
+        self.pool.install(|| bonds.compute(local, p, &mut fast));
+        self.return_to_owners(&mut fast);
+        let (mine, _) = self.body_sums(&fast);
+        let total = if self.bodies.is_empty() { mine } else { self.comm.sum(&mine) };
+        (fast, total)
     }
 
     /// The strain from the last build to `strain` (0 without shear).
@@ -736,7 +839,9 @@ impl<'c> Decomposed<'c> {
             for (v, b) in self.particles.vel[ghosts.clone()].iter_mut().zip(&before) {
                 *v = std::array::from_fn(|k| v[k] - b[k]);
             }
-            self.return_ghost_sums(|p| &mut p.vel);
+            let mut vel = std::mem::take(&mut self.particles.vel);
+            self.return_to_owners(&mut vel);
+            self.particles.vel = vel;
             if c + 1 < colours {
                 self.update_ghosts();
             }
@@ -774,8 +879,11 @@ impl<'c> Decomposed<'c> {
         }
     }
 
-    /// Pair and bond forces on the owned particles (the ghosts' shares sent to their owners).
+    /// Pair and bond forces on the owned particles (the ghosts' shares sent to their owners);
+    /// with bond substeps the pair forces alone (the bonds' then evaluated for the virial and
+    /// energies only, when `measure`), as in one process.
     fn compute_forces(&mut self, measure: bool) {
+        let substeps = self.settings.bond_substeps > 1;
         let pool = &self.pool;
         let p = &mut self.particles;
         let mut force = std::mem::take(&mut p.force);
@@ -783,31 +891,46 @@ impl<'c> Decomposed<'c> {
         let inputs = local_pair_inputs(&self.local, p, &self.settings, self.step);
         let (pair, bonds) = pool.install(|| {
             let pair = self.kernel_dpd.compute_with(self.kernels.pair, &self.nl, &inputs, &mut force, measure);
-            (pair, self.local_bonds.compute(&self.local, p, &mut force))
+            let bonds =
+                if substeps { BondTally::default() } else { self.local_bonds.compute(&self.local, p, &mut force) };
+            (pair, bonds)
         });
-        p.force = force;
-        self.return_ghost_sums(|p| &mut p.force);
-        let rigid = self.gather_body_forces();
+        self.return_to_owners(&mut force);
+        self.particles.force = force;
+        let (mine, mut rigid) = self.body_sums(&self.particles.force);
+        if !self.bodies.is_empty() {
+            let total = self.comm.sum(&mine);
+            for (b, ft) in self.bodies.iter_mut().zip(total.chunks_exact(6)) {
+                b.force = [ft[0], ft[1], ft[2]];
+                b.torque = [ft[3], ft[4], ft[5]];
+            }
+        }
         if measure {
+            let bonds = if substeps {
+                let p = &self.particles;
+                let mut fast = vec![[0.0; 3]; p.len()];
+                let tally = pool.install(|| self.local_bonds.compute(&self.local, p, &mut fast));
+                rigid += self.body_sums(&fast).1;
+                tally
+            } else {
+                bonds
+            };
             self.tally = (pair, bonds, rigid);
         }
     }
 
-    /// Each body's force and torque from its beads' forces on every rank (each bead copy holds
-    /// the pairs computed on its rank), summed over ranks in a fixed order; returns this rank's share of the
-    /// rigid-body virial correction.
-    fn gather_body_forces(&mut self) -> Sym3 {
-        if self.bodies.is_empty() {
-            return Sym3::default();
-        }
-        let p = &self.particles;
+    /// Each body's force and torque (six values per body) from the forces `force` on the bead
+    /// copies this rank holds (each holding what was computed on this rank), and this rank's
+    /// share of the rigid-body virial correction; summed over the ranks (in a fixed order),
+    /// the bodies' totals.
+    fn body_sums(&self, force: &[[f64; 3]]) -> (Vec<f64>, Sym3) {
         let mut mine = vec![0.0; 6 * self.bodies.len()];
         let mut virial = Sym3::default();
         let mut k = 0;
         while k < self.beads.len() {
             let body = self.beads[k].body;
             let end = k + self.beads[k..].iter().take_while(|b| b.body == body).count();
-            let forces = self.beads[k..end].iter().map(|b| (b.member, p.force[b.index]));
+            let forces = self.beads[k..end].iter().map(|b| (b.member, force[b.index]));
             let (f, t, w) = self.bodies[body].sum_member_forces(forces);
             for c in 0..3 {
                 mine[6 * body + c] += f[c];
@@ -816,12 +939,7 @@ impl<'c> Decomposed<'c> {
             virial += w;
             k = end;
         }
-        let total = self.comm.sum(&mine);
-        for (b, ft) in self.bodies.iter_mut().zip(total.chunks_exact(6)) {
-            b.force = [ft[0], ft[1], ft[2]];
-            b.torque = [ft[3], ft[4], ft[5]];
-        }
-        virial
+        (mine, virial)
     }
 
     /// The observables of the last measured step, summed over ranks in a fixed order. Under
@@ -1310,14 +1428,13 @@ impl<'c> Decomposed<'c> {
         }
     }
 
-    /// Sends what the ghosts hold in `field` (their forces, or the sweep's velocity changes)
-    /// back along the passes, last pass first, and adds it to the particles they copy.
-    fn return_ghost_sums(&mut self, field: fn(&mut Particles) -> &mut Vec<[f64; 3]>) {
+    /// Sends what the ghosts hold in `values` (one entry per stored particle: forces, or the
+    /// sweep's velocity changes) back along the passes, last pass first, and adds it to the
+    /// particles they copy.
+    fn return_to_owners(&self, values: &mut [[f64; 3]]) {
         for pass in self.passes.iter().rev() {
-            let values = field(&mut self.particles);
             let data: Vec<f64> = pass.recv.clone().flat_map(|k| values[k]).collect();
             let got = self.comm.exchange(pass.from, &data, pass.to);
-            let values = field(&mut self.particles);
             for (&i, f) in pass.send.iter().zip(got.chunks_exact(3)) {
                 for k in 0..3 {
                     values[i as usize][k] += f[k];

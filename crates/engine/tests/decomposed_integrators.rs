@@ -1,13 +1,19 @@
-//! The Shardlow sweeps on ranks ([`Decomposed`] with `shardlow` and `shardlow-midpoint`), the
-//! ranks as threads ([`ThreadComm`]). The sweep runs in stages over the colours of the rank
-//! grid, so the pairs are taken in another order than in one process: the runs agree
-//! statistically, not to round-off.
+//! The Shardlow sweeps and bond substeps on ranks ([`Decomposed`] with `shardlow`,
+//! `shardlow-midpoint` and `bond_substeps`), the ranks as threads ([`ThreadComm`]). The sweep
+//! runs in stages over the colours of the rank grid, so the pairs are taken in another order
+//! than in one process: those runs agree statistically, not to round-off.
 //!
-//! - Polymer with two rigid rods (a chain bonded to one) at dt = 0.02 on grids 2x1x2 and 3x1x1
-//!   and 2x2x2 (edges, corners, a neighbour on both sides, an odd count's third colour): the
-//!   total momentum moves by round-off only across migrations and rebuilds, a fixed grid gives
-//!   the same bits on one and two threads per rank, and a state taken on 2 ranks continues bit
-//!   for bit there.
+//! - Velocity Verlet with 4 bond substeps (chains, rods, a chain bonded to a rod) at dt = 0.02
+//!   on 2x1x1, 1x1x3 and 2x2x2: every position and velocity within 1e-9 of one process after
+//!   100 steps (only the force sums' order differs), T and P to 1e-9.
+//! - Stiff chains (K = 300) under `shardlow-midpoint` at dt = 0.04 with 8 substeps on 2 ranks:
+//!   the bond-length spread within errors of one process.
+//!
+//! - Polymer with two rigid rods (a chain bonded to one) at dt = 0.02 on grids 2x1x2, 3x1x1
+//!   (with 4 substeps) and 2x2x2 (edges, corners, a neighbour on both sides, an odd count's
+//!   third colour): the total momentum moves by round-off only across migrations and
+//!   rebuilds, a fixed grid gives the same bits on one and two threads per rank, and a state
+//!   taken on 2 ranks (with 2 substeps) continues bit for bit there.
 //! - The reference fluid (ρ = 3, A = 25, γ = 4.5) at dt = 0.04 under `shardlow-midpoint`: T
 //!   within 1 % of kBT and P within errors of the one-process run on 3 and 4 ranks; under
 //!   `shardlow` on 2 ranks, P and T within errors of one process.
@@ -58,15 +64,15 @@ fn bits(p: &Particles) -> Vec<u64> {
 #[test]
 fn sweeps_on_ranks_conserve_momentum_and_reproduce() {
     let (sys, dpd, step) = with_rods();
-    for (integrator, grid) in [
-        (Integrator::ShardlowMidpoint, "2x1x2"),
-        (Integrator::ShardlowMidpoint, "3x1x1"),
-        (Integrator::Shardlow, "2x2x2"),
+    for (integrator, substeps, grid) in [
+        (Integrator::ShardlowMidpoint, 1, "2x1x2"),
+        (Integrator::ShardlowMidpoint, 4, "3x1x1"),
+        (Integrator::Shardlow, 1, "2x2x2"),
     ] {
         let g = RankGrid::parse(grid).unwrap();
         let run = |threads: usize| {
             let mut out = ThreadComm::run(g.ranks(), |comm: &dyn Comm| {
-                let s = settings(integrator, 0.02, threads);
+                let s = Settings { bond_substeps: substeps, ..settings(integrator, 0.02, threads) };
                 let mut d = Decomposed::new(comm, &sys, dpd.clone(), s, Some(g), step).unwrap();
                 let before = d.momentum();
                 d.run(150).unwrap();
@@ -77,14 +83,14 @@ fn sweeps_on_ranks_conserve_momentum_and_reproduce() {
         let (before, after, rebuilds, one_thread) = run(1);
         let (.., two_threads) = run(2);
         let drift = (0..3).map(|k| (after[k] - before[k]).abs()).fold(0.0, f64::max);
-        eprintln!("{integrator:?} on {grid}: {rebuilds} rebuilds, momentum moved {drift:.1e}");
+        eprintln!("{integrator:?}, {substeps} substeps, on {grid}: {rebuilds} rebuilds, momentum moved {drift:.1e}");
         assert!(rebuilds > 5, "{grid}: the run crossed rebuilds and migrations: {rebuilds}");
         // Round-off: 1e-16 per update of ~10⁴ momenta of order 1 over 150 steps, times 100.
         assert!(drift < 1e-10, "{grid}: momentum {before:?} → {after:?}");
         assert!(bits(&one_thread) == bits(&two_threads), "{grid}: 1 and 2 threads per rank differ");
     }
     // A state taken on 2 ranks continues bit for bit on 2 ranks.
-    let s = || settings(Integrator::ShardlowMidpoint, 0.02, 1);
+    let s = || Settings { bond_substeps: 2, ..settings(Integrator::ShardlowMidpoint, 0.02, 1) };
     let states = ThreadComm::run(2, |comm: &dyn Comm| {
         let mut d = Decomposed::new(comm, &sys, dpd.clone(), s(), None, step).unwrap();
         d.run(40).unwrap();
@@ -100,6 +106,105 @@ fn sweeps_on_ranks_conserve_momentum_and_reproduce() {
         d.gather()
     });
     assert!(bits(&out.swap_remove(0)) == bits(&whole), "the run resumed on 2 ranks differs");
+}
+
+/// The largest position and velocity differences by tag between gathered particles.
+fn largest_difference(sys: &System, a: &Particles, b: &Particles) -> (f64, f64) {
+    let (mut dr, mut dv) = (0.0f64, 0.0f64);
+    for t in 0..a.len() as u32 {
+        let (i, j) = (a.index_of(t), b.index_of(t));
+        let (ra, rb) = (sys.bx.unwrap(a.pos[i], a.image[i]), sys.bx.unwrap(b.pos[j], b.image[j]));
+        for k in 0..3 {
+            dr = dr.max((ra[k] - rb[k]).abs());
+            dv = dv.max((a.vel[i][k] - b.vel[j][k]).abs());
+        }
+    }
+    (dr, dv)
+}
+
+#[test]
+fn bond_substeps_on_ranks_match_one_process() {
+    let (sys, dpd, step) = with_rods();
+    let s = Settings { bond_substeps: 4, ..settings(Integrator::VelocityVerlet, 0.02, 1) };
+    let mut one = Simulation::new_at(sys.clone(), dpd.clone(), s.clone(), step).unwrap();
+    one.run(100).unwrap();
+    let th = one.thermo();
+    for grid in ["2x1x1", "1x1x3", "2x2x2"] {
+        let g = RankGrid::parse(grid).unwrap();
+        let mut out = ThreadComm::run(g.ranks(), |comm: &dyn Comm| {
+            let mut d = Decomposed::new(comm, &sys, dpd.clone(), s.clone(), Some(g), step).unwrap();
+            d.run(100).unwrap();
+            let t = d.thermo();
+            (d.gather(), t.temperature, t.pressure(), d.rebuilds())
+        });
+        let (p, t, pr, rebuilds) = out.swap_remove(0);
+        let (dr, dv) = largest_difference(&sys, &p, &one.system.particles);
+        eprintln!("4 substeps on {grid}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}, {rebuilds} rebuilds");
+        assert!(rebuilds > 3, "{grid}: {rebuilds} rebuilds");
+        assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
+        assert!((t / th.temperature - 1.0).abs() < 1e-9, "{grid}: T {t} against {}", th.temperature);
+        assert!((pr / th.pressure() - 1.0).abs() < 1e-9, "{grid}: P {pr} against {}", th.pressure());
+    }
+}
+
+/// The rms deviation of the backbone lengths from l0 = 0.7 of K = 300 chains (30 % of the beads
+/// in chains of 20, box 8) under `shardlow-midpoint` at dt = 0.04 with 8 substeps, over 60 τ0
+/// after 10 τ0, in one process or on `ranks` (a thread each), with its error from 10 blocks.
+fn stiff_bond_spread(ranks: usize) -> (f64, f64) {
+    let spec = FluidSpec { bond_k: 300.0, polymer_fraction: 0.3, chain_length: 20, ..FluidSpec::polymer(8.0, 4) };
+    let (sys, dpd) = spec.build().unwrap();
+    let s = Settings {
+        bond_substeps: 8,
+        bonded_pairs_interact: false,
+        ..settings(Integrator::ShardlowMidpoint, 0.04, if ranks == 1 { 2 } else { 1 })
+    };
+    let spread = |sys: &System, p: &Particles| {
+        let bonds = sys.bonds.list();
+        let ms = bonds
+            .iter()
+            .map(|b| {
+                let (i, j) = (p.index_of(b.a), p.index_of(b.b));
+                let d = sys.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - p.pos[j][k]));
+                ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - 0.7).powi(2)
+            })
+            .sum::<f64>();
+        ms / bonds.len() as f64
+    };
+    let samples: Vec<f64> = if ranks == 1 {
+        let mut sim = Simulation::new(sys.clone(), dpd, s).unwrap();
+        sim.run(250).unwrap();
+        (0..300)
+            .map(|_| {
+                sim.run(5).unwrap();
+                spread(&sys, &sim.system.particles)
+            })
+            .collect()
+    } else {
+        let mut out = ThreadComm::run(ranks, |comm: &dyn Comm| {
+            let mut d = Decomposed::new(comm, &sys, dpd.clone(), s.clone(), None, 0).unwrap();
+            d.run(250).unwrap();
+            (0..300)
+                .map(|_| {
+                    d.run(5).unwrap();
+                    spread(&sys, &d.gather())
+                })
+                .collect::<Vec<f64>>()
+        });
+        out.swap_remove(0)
+    };
+    let (m, e) = common::block_mean_err(&samples, 10);
+    (m.sqrt(), 0.5 * e / m.sqrt())
+}
+
+#[test]
+fn midpoint_substeps_on_ranks_keep_the_one_process_bond_width() {
+    let one = stiff_bond_spread(1);
+    let two = stiff_bond_spread(2);
+    let z = (two.0 - one.0) / (one.1 * one.1 + two.1 * two.1).sqrt();
+    eprintln!(
+        "K = 300 chains, midpoint dt 0.04, 8 substeps: rms(l − l0) {one:?} in one process, {two:?} on 2 ranks (z {z:+.2})"
+    );
+    assert!(z.abs() < 4.0, "{two:?} on 2 ranks against {one:?} (z = {z:.1})");
 }
 
 /// Mean and standard error (20 blocks) of T, P and P_xz sampled every 10 steps over `samples`
