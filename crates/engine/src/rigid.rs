@@ -359,16 +359,20 @@ impl RigidBody {
     /// (space frame), in member order: what [`Self::place_members`] sets, for storage that
     /// holds some of the members only (a domain's).
     pub fn member_motion(&self) -> Vec<(Vec3, Vec3)> {
+        let motion = self.motion_of_members();
+        (0..self.offsets.len()).map(motion).collect()
+    }
+
+    /// [`Self::member_motion`] one member at a time (the orientation's rotation taken once):
+    /// for storage that holds a few of the members.
+    pub fn motion_of_members(&self) -> impl Fn(usize) -> (Vec3, Vec3) + '_ {
         let rot = rotation_matrix(self.quat);
         let omega = self.omega();
-        self.offsets
-            .iter()
-            .map(|d| {
-                let s = matvec(&rot, *d);
-                let w = cross(omega, s);
-                (s, std::array::from_fn(|k| self.vel[k] + w[k]))
-            })
-            .collect()
+        move |k| {
+            let s = matvec(&rot, self.offsets[k]);
+            let w = cross(omega, s);
+            (s, std::array::from_fn(|c| self.vel[c] + w[c]))
+        }
     }
 
     /// The force, torque and virial correction (as [`Self::sum_forces`]) of forces on some of

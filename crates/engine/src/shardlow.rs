@@ -57,16 +57,23 @@ pub struct SweepTally {
 /// at different stages, so that no two ranks update one particle at once:
 /// [`crate::domain::Decomposed`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SweepPart {
+pub enum SweepPart<'a> {
     /// Every pair of the list.
     All,
     /// The pairs of two particles stored below `n`.
     Inner(usize),
-    /// The pairs of one particle stored below `n` and one at or above it.
-    Crossing(usize),
+    /// The pairs of one particle stored below `owned` and one at or above it, looked for in
+    /// the rows `rows` marks only (an owned particle's row may be skipped when it cannot hold
+    /// such a pair).
+    Crossing {
+        /// The owned particles' count.
+        owned: usize,
+        /// Per stored particle, whether its row is searched.
+        rows: &'a [bool],
+    },
 }
 
-impl SweepPart {
+impl SweepPart<'_> {
     /// For the particle stored at `i`: `None` if none of its pairs is taken, else
     /// `Some(below)`, taking a partner j exactly when (j < n) == below.
     #[inline(always)]
@@ -74,7 +81,7 @@ impl SweepPart {
         match self {
             Self::All => Some((usize::MAX, true)),
             Self::Inner(n) => (i < n).then_some((n, true)),
-            Self::Crossing(n) => Some((n, i >= n)),
+            Self::Crossing { owned, rows } => rows[i].then_some((owned, i >= owned)),
         }
     }
 }
@@ -131,7 +138,7 @@ impl Sweep {
         vel: &mut [[f64; 3]],
         measure: bool,
         found: Option<&PairCache>,
-        part: SweepPart,
+        part: SweepPart<'_>,
     ) -> SweepTally {
         let n = inp.pos.len();
         assert!(inp.kind.len() == n && inp.tag.len() == n && vel.len() == n);
@@ -179,7 +186,7 @@ impl Sweep {
         inp: &SweepInputs,
         shared: &SharedVelocities,
         cached: Option<&SlabPairs>,
-        part: SweepPart,
+        part: SweepPart<'_>,
     ) -> SweepTally {
         self.slab::<MEASURE, true>(slab, nl, inp, shared, cached, part)
     }
@@ -199,7 +206,7 @@ impl Sweep {
         inp: &SweepInputs,
         shared: &SharedVelocities,
         cached: Option<&SlabPairs>,
-        part: SweepPart,
+        part: SweepPart<'_>,
     ) -> SweepTally {
         let mut tally = SweepTally::default();
         let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);

@@ -273,6 +273,17 @@ type TagPairs = Vec<(u32, u32)>;
 /// trajectories (within 1e-9 after 100 steps) agree with one process on 3 ranks.
 #[test]
 fn bonds_made_and_broken_between_steps_as_in_one_process() {
+    bonds_made_and_broken(1);
+}
+
+/// The same with 4 bond substeps (the substeps integrate the bonds made between steps).
+#[test]
+fn bonds_made_and_broken_between_steps_with_substeps_as_in_one_process() {
+    bonds_made_and_broken(4);
+}
+
+fn bonds_made_and_broken(substeps: u32) {
+    let s = Settings { bond_substeps: substeps, ..settings(1) };
     let (sys, dpd, step) = settled_system(with_rods());
     let kind: Vec<u16> =
         (0..sys.particles.len() as u32).map(|t| sys.particles.kind[sys.particles.index_of(t)]).collect();
@@ -297,7 +308,7 @@ fn bonds_made_and_broken_between_steps_as_in_one_process() {
         }
         (new, broken)
     }
-    let mut one = Simulation::new_at(sys.clone(), dpd.clone(), settings(1), step).unwrap();
+    let mut one = Simulation::new_at(sys.clone(), dpd.clone(), s.clone(), step).unwrap();
     let mut made = Vec::new();
     let mut lists = Vec::new();
     for window in 0..10 {
@@ -325,7 +336,7 @@ fn bonds_made_and_broken_between_steps_as_in_one_process() {
     }
     assert!(lists.iter().map(Vec::len).sum::<usize>() > 50, "the rule had candidates to choose from");
     let mut out = ThreadComm::run(3, |comm: &dyn Comm| {
-        let mut d = Decomposed::new(comm, &sys, dpd.clone(), settings(1), None, step).unwrap();
+        let mut d = Decomposed::new(comm, &sys, dpd.clone(), s.clone(), None, step).unwrap();
         let mut made = Vec::new();
         let mut seen = Vec::new();
         for window in 0..10 {

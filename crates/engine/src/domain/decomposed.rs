@@ -93,6 +93,11 @@ struct Pass {
     from: usize,
     send: Vec<u32>,
     recv: Range<usize>,
+    /// The particles of `send` with bonds (storage indices), and the ghosts of `recv` with
+    /// bonds: what a bond substep refreshes and returns (chosen by tag on both sides, so in
+    /// the same order).
+    send_bonded: Vec<u32>,
+    recv_bonded: Vec<usize>,
 }
 
 /// A rigid-body bead this rank holds: where, which body and member, and the image counts that
@@ -145,6 +150,9 @@ pub struct Decomposed<'c> {
     passes: Vec<Pass>,
     nl: NeighbourList,
     may_exclude: Vec<bool>,
+    /// Per stored particle: a ghost, or an owned particle within a ghost width of a cut face
+    /// at the build (the only ones that can have a ghost within the cutoff before the next).
+    border: Vec<bool>,
     step: u64,
     /// The strain now and at the last build (0 without shear).
     strain: f64,
@@ -369,6 +377,7 @@ impl<'c> Decomposed<'c> {
             n_owned: n_free,
             passes: Vec::new(),
             may_exclude: Vec::new(),
+            border: Vec::new(),
             step,
             strain,
             strain_at_build: strain,
@@ -543,6 +552,11 @@ impl<'c> Decomposed<'c> {
         let h = 0.5 * dt;
         let midpoint = self.settings.integrator == Integrator::ShardlowMidpoint;
         let n = self.settings.bond_substeps;
+        // Bonds changed since the build (the kinetics between steps): the substeps integrate
+        // the new ones, so this rank's share of them and its ghosts are chosen anew first.
+        if n > 1 && self.bonds.generation() != self.built_bond_generation {
+            self.rebuild()?;
+        }
         // 0. The sweep at the positions and velocities of step n (shardlow).
         let mut swept = if self.settings.integrator == Integrator::Shardlow {
             self.sweep_stages(measure)
@@ -652,6 +666,15 @@ impl<'c> Decomposed<'c> {
         let mut bad = u32::MAX;
         let span = delta * count as f64;
         let mut moving = vec![false; self.n_free];
+        // The bead copies with bonds: the only ones the bonds push, and the only ones placed
+        // between the substeps (the step places all of them after its substeps).
+        let bonded_beads: Vec<usize> = (0..self.beads.len())
+            .filter(|&k| {
+                let b = &self.beads[k];
+                bonds.count_of(self.bodies[b.body].members[b.member]) > 0
+            })
+            .collect();
+        let bead_copies: Vec<LocalBead> = bonded_beads.iter().map(|&k| self.beads[k]).collect();
         for &i in &movers {
             moving[i] = true;
         }
@@ -666,7 +689,7 @@ impl<'c> Decomposed<'c> {
                 bad = bad.min(p.tag[i]);
             }
         }
-        let (mut fast, mut body_ft) = self.bond_forces();
+        let (mut fast, mut body_ft) = self.bond_forces(&bead_copies);
         let inv_mass = self.inv_mass.clone();
         let kick = |p: &mut Particles, fast: &[[f64; 3]]| {
             for &i in &movers {
@@ -696,14 +719,14 @@ impl<'c> Decomposed<'c> {
             if self.settings.shear != Shear::None {
                 self.set_strain(self.settings.shear.at((self.step as f64 + (k + 1) as f64 / n as f64) * dt));
             }
-            self.place_beads();
-            self.update_ghosts();
-            (fast, body_ft) = self.bond_forces();
+            self.place_beads_of(Some(&bonded_beads));
+            self.update_bonded_ghosts();
+            (fast, body_ft) = self.bond_forces(&bead_copies);
             kick(&mut self.particles, &fast);
             for (b, ft) in self.bodies.iter_mut().zip(body_ft.chunks_exact(6)) {
                 b.kick_with(hd, [ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
             }
-            self.place_beads();
+            self.place_beads_of(Some(&bonded_beads));
         }
         let affine = self.affine(dg);
         let p = &self.particles;
@@ -712,16 +735,17 @@ impl<'c> Decomposed<'c> {
         (top, bad)
     }
 
-    /// The bond forces at the current positions (the ghosts' current): on every particle this
-    /// rank stores, the ghosts' shares added to their owners', and each body's bond force and
-    /// torque (six values per body) summed over the ranks (collective).
-    fn bond_forces(&mut self) -> (Vec<[f64; 3]>, Vec<f64>) {
+    /// The bond forces at the current positions (the ghosts' with bonds current): on every
+    /// particle this rank stores, the ghosts' shares added to their owners', and each body's
+    /// bond force and torque (six values per body) from its bead copies with bonds (`beads`),
+    /// summed over the ranks (collective).
+    fn bond_forces(&mut self, beads: &[LocalBead]) -> (Vec<[f64; 3]>, Vec<f64>) {
         let p = &self.particles;
         let mut fast = vec![[0.0; 3]; p.len()];
         let (bonds, local) = (&self.local_bonds, &self.local);
         self.pool.install(|| bonds.compute(local, p, &mut fast));
-        self.return_to_owners(&mut fast);
-        let (mine, _) = self.body_sums(&fast);
+        self.return_bonded_to_owners(&mut fast);
+        let (mine, _) = self.body_sums_of(&fast, beads);
         let total = if self.bodies.is_empty() { mine } else { self.comm.sum(&mine) };
         (fast, total)
     }
@@ -833,7 +857,9 @@ impl<'c> Decomposed<'c> {
         for c in 0..colours {
             let before: Vec<[f64; 3]> = self.particles.vel[ghosts.clone()].to_vec();
             if c == colour {
-                stage(self, SweepPart::Crossing(n_owned));
+                let rows = std::mem::take(&mut self.border);
+                stage(self, SweepPart::Crossing { owned: n_owned, rows: &rows });
+                self.border = rows;
             }
             // The ghosts now hold what the stage added to them (zero on the other ranks).
             for (v, b) in self.particles.vel[ghosts.clone()].iter_mut().zip(&before) {
@@ -860,16 +886,26 @@ impl<'c> Decomposed<'c> {
 
     /// Sets the positions and velocities of the beads this rank holds from their bodies.
     fn place_beads(&mut self) {
+        self.place_beads_of(None);
+    }
+
+    /// [`Self::place_beads`] for the beads `which` (indices into `beads`, ascending) alone, or
+    /// all of them.
+    fn place_beads_of(&mut self, which: Option<&[usize]>) {
         let p = &mut self.particles;
-        let mut motion = Vec::new();
+        let all: Box<dyn Iterator<Item = &LocalBead>> = match which {
+            Some(w) => Box::new(w.iter().map(|&k| &self.beads[k])),
+            None => Box::new(self.beads.iter()),
+        };
         let mut current = usize::MAX;
-        for bead in &self.beads {
+        let mut motion: Box<dyn Fn(usize) -> ([f64; 3], [f64; 3])> = Box::new(|_| ([0.0; 3], [0.0; 3]));
+        for bead in all {
             let body = &self.bodies[bead.body];
             if bead.body != current {
-                motion = body.member_motion();
+                motion = Box::new(body.motion_of_members());
                 current = bead.body;
             }
-            let (s, mut v) = motion[bead.member];
+            let (s, mut v) = motion(bead.member);
             let shift = Self::bead_shift(&self.global, self.strain, bead.image);
             for k in 0..3 {
                 p.pos[bead.index][k] = body.com[k] + s[k] - shift[k] - self.origin[k];
@@ -924,13 +960,18 @@ impl<'c> Decomposed<'c> {
     /// share of the rigid-body virial correction; summed over the ranks (in a fixed order),
     /// the bodies' totals.
     fn body_sums(&self, force: &[[f64; 3]]) -> (Vec<f64>, Sym3) {
+        self.body_sums_of(force, &self.beads)
+    }
+
+    /// [`Self::body_sums`] over the bead copies `beads` (sorted by body) alone.
+    fn body_sums_of(&self, force: &[[f64; 3]], beads: &[LocalBead]) -> (Vec<f64>, Sym3) {
         let mut mine = vec![0.0; 6 * self.bodies.len()];
         let mut virial = Sym3::default();
         let mut k = 0;
-        while k < self.beads.len() {
-            let body = self.beads[k].body;
-            let end = k + self.beads[k..].iter().take_while(|b| b.body == body).count();
-            let forces = self.beads[k..end].iter().map(|b| (b.member, force[b.index]));
+        while k < beads.len() {
+            let body = beads[k].body;
+            let end = k + beads[k..].iter().take_while(|b| b.body == body).count();
+            let forces = beads[k..end].iter().map(|b| (b.member, force[b.index]));
             let (f, t, w) = self.bodies[body].sum_member_forces(forces);
             for c in 0..3 {
                 mine[6 * body + c] += f[c];
@@ -1112,6 +1153,8 @@ impl<'c> Decomposed<'c> {
         let lengths = self.local.lengths();
         let cut = self.cut;
         let near_face = |r: &[f64; 3]| (0..3).any(|k| cut[k] && (r[k] < 2.0 * g || r[k] >= lengths[k] - 2.0 * g));
+        self.border.clear();
+        self.border.extend((0..p.len()).map(|i| i >= n_owned || near_face(&p.pos[i])));
         self.may_exclude.clear();
         self.may_exclude.extend((0..p.len()).map(|i| {
             i >= n_owned
@@ -1396,7 +1439,11 @@ impl<'c> Decomposed<'c> {
                 for r in got.chunks_exact(GHOST) {
                     p.push_tagged(r[0] as u32, r[1] as u16, [r[2], r[3], r[4]], [r[5], r[6], r[7]], [0; 3]);
                 }
-                self.passes.push(Pass { axis, shift, nz, xwrap, to, from, send, recv: start..p.len() });
+                let bonded = |i: usize| self.bonds.count_of(p.tag[i]) > 0;
+                let send_bonded = send.iter().copied().filter(|&i| bonded(i as usize)).collect();
+                let recv_bonded = (start..p.len()).filter(|&k| bonded(k)).collect();
+                let recv = start..p.len();
+                self.passes.push(Pass { axis, shift, nz, xwrap, to, from, send, recv, send_bonded, recv_bonded });
             }
         }
     }
@@ -1424,6 +1471,47 @@ impl<'c> Decomposed<'c> {
             for (k, r) in pass.recv.clone().zip(got.chunks_exact(UPDATE)) {
                 p.pos[k] = [r[0], r[1], r[2]];
                 p.vel[k] = [r[3], r[4], r[5]];
+            }
+        }
+    }
+
+    /// The ghosts' positions of the particles with bonds, sent by their owners in the passes'
+    /// order: what a bond substep needs of the ghosts (collective).
+    fn update_bonded_ghosts(&mut self) {
+        let lz = self.global.lengths()[2];
+        for pass in &self.passes {
+            let p = &self.particles;
+            let dx = pass.nz * self.strain * lz;
+            let mut data = Vec::with_capacity(pass.send_bonded.len() * 3);
+            let mut wraps = pass.send.iter().zip(&pass.xwrap);
+            for &i in &pass.send_bonded {
+                let mut r = p.pos[i as usize];
+                r[pass.axis] += pass.shift;
+                if pass.nz != 0.0 {
+                    // The x wrap taken off this particle at the build (send_bonded follows send).
+                    let w = wraps.find(|(j, _)| **j == i).map(|(_, w)| *w).expect("a bonded particle sent");
+                    r[0] += dx - w;
+                }
+                data.extend(r);
+            }
+            let got = self.comm.exchange(pass.to, &data, pass.from);
+            let p = &mut self.particles;
+            for (&k, r) in pass.recv_bonded.iter().zip(got.chunks_exact(3)) {
+                p.pos[k] = [r[0], r[1], r[2]];
+            }
+        }
+    }
+
+    /// [`Self::return_to_owners`] for the ghosts with bonds alone (the others hold no bond
+    /// force).
+    fn return_bonded_to_owners(&self, values: &mut [[f64; 3]]) {
+        for pass in self.passes.iter().rev() {
+            let data: Vec<f64> = pass.recv_bonded.iter().flat_map(|&k| values[k]).collect();
+            let got = self.comm.exchange(pass.from, &data, pass.to);
+            for (&i, f) in pass.send_bonded.iter().zip(got.chunks_exact(3)) {
+                for k in 0..3 {
+                    values[i as usize][k] += f[k];
+                }
             }
         }
     }
