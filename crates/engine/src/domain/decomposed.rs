@@ -892,26 +892,25 @@ impl<'c> Decomposed<'c> {
     /// [`Self::place_beads`] for the beads `which` (indices into `beads`, ascending) alone, or
     /// all of them.
     fn place_beads_of(&mut self, which: Option<&[usize]>) {
+        let n = which.map_or(self.beads.len(), <[usize]>::len);
+        let at = |k: usize| which.map_or(k, |w| w[k]);
         let p = &mut self.particles;
-        let all: Box<dyn Iterator<Item = &LocalBead>> = match which {
-            Some(w) => Box::new(w.iter().map(|&k| &self.beads[k])),
-            None => Box::new(self.beads.iter()),
-        };
-        let mut current = usize::MAX;
-        let mut motion: Box<dyn Fn(usize) -> ([f64; 3], [f64; 3])> = Box::new(|_| ([0.0; 3], [0.0; 3]));
-        for bead in all {
-            let body = &self.bodies[bead.body];
-            if bead.body != current {
-                motion = Box::new(body.motion_of_members());
-                current = bead.body;
+        let mut k = 0;
+        while k < n {
+            let index = self.beads[at(k)].body;
+            let body = &self.bodies[index];
+            let motion = body.motion_of_members();
+            while k < n && self.beads[at(k)].body == index {
+                let bead = &self.beads[at(k)];
+                let (s, mut v) = motion(bead.member);
+                let shift = Self::bead_shift(&self.global, self.strain, bead.image);
+                for c in 0..3 {
+                    p.pos[bead.index][c] = body.com[c] + s[c] - shift[c] - self.origin[c];
+                }
+                v[0] -= self.global.image_velocity(bead.image);
+                p.vel[bead.index] = v;
+                k += 1;
             }
-            let (s, mut v) = motion(bead.member);
-            let shift = Self::bead_shift(&self.global, self.strain, bead.image);
-            for k in 0..3 {
-                p.pos[bead.index][k] = body.com[k] + s[k] - shift[k] - self.origin[k];
-            }
-            v[0] -= self.global.image_velocity(bead.image);
-            p.vel[bead.index] = v;
         }
     }
 
