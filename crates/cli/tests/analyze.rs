@@ -20,6 +20,10 @@ length = 20
 [crosslinks]
 tau_g = 0.5
 [run]
+integrator = "velocity-verlet"
+dt = 0.01
+bond_substeps = 1
+skin = 0.3
 equilibration = 1.0
 production = 8.0
 thermo_every = 0.1

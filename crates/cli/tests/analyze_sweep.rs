@@ -10,6 +10,10 @@ const SWEEP: &str = r#"
 replicas = 1
 seed = 5
 [set]
+"run.integrator" = "velocity-verlet"
+"run.dt" = 0.01
+"run.bond_substeps" = 1
+"run.skin" = 0.3
 "box.length" = 10.0
 "bacteria.count" = 1
 "polymers.chains" = 6

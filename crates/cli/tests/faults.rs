@@ -19,6 +19,10 @@ replicas = 1
 seed = 11
 threads_per_run = 1
 [set]
+"run.integrator" = "velocity-verlet"
+"run.dt" = 0.01
+"run.bond_substeps" = 1
+"run.skin" = 0.3
 "box.length" = 10.0
 "bacteria.count" = 1
 "polymers.chains" = 4
@@ -175,6 +179,10 @@ count = 1
 chains = 4
 length = 20
 [run]
+integrator = "velocity-verlet"
+dt = 0.01
+bond_substeps = 1
+skin = 0.3
 equilibration = 1.0
 production = 40.0
 thermo_every = 0.25

@@ -19,6 +19,10 @@ replicas = 2
 seed = 3
 threads_per_run = 1
 [set]
+"run.integrator" = "velocity-verlet"
+"run.dt" = 0.01
+"run.bond_substeps" = 1
+"run.skin" = 0.3
 "box.length" = 10.0
 "bacteria.count" = 1
 "polymers.chains" = 4

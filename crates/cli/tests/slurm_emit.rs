@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const CONFIG: &str = "[box]\nlength = 8.0\n[bacteria]\ncount = 1\nradius = 1.0\nlength = 1.0\nbeads = 40\n\
-                      [polymers]\nchains = 2\nlength = 10\n[run]\nequilibration = 0.5\nproduction = 3.0\n\
+                      [polymers]\nchains = 2\nlength = 10\n[run]\nintegrator = \"velocity-verlet\"\ndt = 0.01\nbond_substeps = 1\nskin = 0.3\nequilibration = 0.5\nproduction = 3.0\n\
                       thermo_every = 0.1\ntrajectory_every = 1.0\ncheckpoint_every = 1.0\nthreads = 1\n";
 
 const SPEC: &str = r#"
@@ -19,6 +19,10 @@ replicas = 2
 seed = 3
 threads_per_run = 1
 [set]
+"run.integrator" = "velocity-verlet"
+"run.dt" = 0.01
+"run.bond_substeps" = 1
+"run.skin" = 0.3
 "box.length" = 8.0
 "bacteria.count" = 1
 "bacteria.radius" = 1.0

@@ -166,8 +166,10 @@ pub struct Run {
     /// Time step dt (τ0).
     pub dt: f64,
     /// How the DPD thermostat is integrated: `velocity-verlet` (Groot–Warren, LAMMPS `pair dpd`;
-    /// its temperature rises with dt) or `shardlow` (an exact pairwise thermostat step of its
-    /// own before each step, [`biofilm_engine::shardlow`]).
+    /// its temperature rises with dt), `shardlow` (an exact pairwise thermostat step of its
+    /// own before each step, [`biofilm_engine::shardlow`]) or `shardlow-midpoint` (that step
+    /// between two half drifts, which keeps the fluid's structure and dynamics at dt = 0.04:
+    /// the default).
     pub integrator: Integrator,
     /// Substeps of the bond forces (backbone and crosslinks) per step, r-RESPA
     /// ([`biofilm_engine::Settings::bond_substeps`]): stiff crosslinks (K_CL = 300) widen under
@@ -294,7 +296,21 @@ impl Default for Crosslinks {
 }
 
 impl Default for Run {
+    /// The accurate settings at the long step (issue 13, README "Time step and integrator"):
+    /// `shardlow-midpoint` at dt = 0.04 with 8 bond substeps and a skin of 0.45, which keep T,
+    /// P, g(r), D and η of the fluid and the crosslink widths and counts of the biofilm up to
+    /// K_CL = 300 within their errors of dt = 0.005, at 1.2–1.3 times the speed per τ0 of
+    /// velocity Verlet at 0.01, in one process and on ranks.
     fn default() -> Self {
+        Self { dt: 0.04, integrator: Integrator::ShardlowMidpoint, bond_substeps: 8, skin: 0.45, ..Self::classic() }
+    }
+}
+
+impl Run {
+    /// The integration the studies under `docs/studies` ran with, as LAMMPS `pair dpd` does:
+    /// velocity Verlet at dt = 0.01 without substeps, skin 0.3 (the `study` preset keeps it,
+    /// so that they reproduce from their configurations).
+    pub fn classic() -> Self {
         Self {
             dt: 0.01,
             integrator: Integrator::VelocityVerlet,
@@ -378,7 +394,7 @@ impl Config {
         match name {
             "default" => Ok(Self::default()),
             "study" => {
-                let mut c = Self::default();
+                let mut c = Self { run: Run::classic(), ..Self::default() };
                 c.bx.length = 12.0;
                 c.bacteria.count = 2;
                 c.polymers = Polymers { chains: 12, length: 30, ..Polymers::default() };
@@ -459,21 +475,39 @@ impl Config {
     /// validated. An integer given for a float key is taken as that float; a key that does not
     /// exist or a value of the wrong type is an error naming the key.
     pub fn with_override(&self, key: &str, value: &toml::Value) -> Result<Self, ConfigError> {
+        self.with_overrides([(key, value)])
+    }
+
+    /// [`Self::with_override`] for several keys at once, validated once all are set (so that
+    /// keys that must agree, as `run.dt` and the intervals that are multiples of it, may be
+    /// changed together in any order).
+    pub fn with_overrides<'a>(
+        &self,
+        pairs: impl IntoIterator<Item = (&'a str, &'a toml::Value)>,
+    ) -> Result<Self, ConfigError> {
         let mut root = toml::Value::try_from(self).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        let (section, field) =
-            key.split_once('.').ok_or_else(|| invalid(key, value, "a dotted key `section.field`"))?;
-        let slot = root
-            .get_mut(section)
-            .and_then(|t| t.get_mut(field))
-            .ok_or_else(|| invalid(key, value, "a key that `biofilm config` lists"))?;
-        *slot = match (&*slot, value) {
-            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
-            (old, new) if old.same_type(new) => new.clone(),
-            (old, new) => {
-                return Err(invalid(key, new, format!("a value of type {} (the default is {old})", old.type_str())));
-            }
-        };
-        let c = Config::deserialize(root).map_err(|e| ConfigError::Parse(format!("`{key}`: {e}")))?;
+        let mut keys = Vec::new();
+        for (key, value) in pairs {
+            let (section, field) =
+                key.split_once('.').ok_or_else(|| invalid(key, value, "a dotted key `section.field`"))?;
+            let slot = root
+                .get_mut(section)
+                .and_then(|t| t.get_mut(field))
+                .ok_or_else(|| invalid(key, value, "a key that `biofilm config` lists"))?;
+            *slot = match (&*slot, value) {
+                (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
+                (old, new) if old.same_type(new) => new.clone(),
+                (old, new) => {
+                    return Err(invalid(
+                        key,
+                        new,
+                        format!("a value of type {} (the default is {old})", old.type_str()),
+                    ));
+                }
+            };
+            keys.push(key);
+        }
+        let c = Config::deserialize(root).map_err(|e| ConfigError::Parse(format!("`{}`: {e}", keys.join("`, `"))))?;
         c.validate()?;
         Ok(c)
     }
@@ -812,9 +846,15 @@ mod tests {
     fn the_paper_preset_runs_the_papers_kinetics_at_its_composition_in_any_box() {
         let paper = Config::preset("paper").unwrap();
         assert_eq!((paper.crosslinks.scheme, paper.crosslinks.events_per_window), (Scheme::Paper, 1));
-        // Velocity Verlet, so that the preset runs on MPI ranks too (the sweeps do not yet).
+        // The accurate settings at the long step, which run on MPI ranks too; the studies'
+        // preset keeps the integration they ran with.
         assert_eq!(
             (paper.run.integrator, paper.run.dt, paper.run.bond_substeps),
+            (Integrator::ShardlowMidpoint, 0.04, 8)
+        );
+        let study = Config::preset("study").unwrap();
+        assert_eq!(
+            (study.run.integrator, study.run.dt, study.run.bond_substeps),
             (Integrator::VelocityVerlet, 0.01, 1)
         );
         assert!(paper.documented_toml().contains("scheme = \"paper\""));

@@ -345,7 +345,7 @@ mod tests {
     /// schedule: windows at the multiples of N_G = τ_G/dt from the first step on.
     #[test]
     fn a_sampler_sees_every_triggered_step() {
-        let mut config = Config::default();
+        let mut config = Config { run: crate::config::Run::classic(), ..Config::default() };
         config.bx.length = 10.0;
         config.bacteria.count = 1;
         config.polymers.chains = 4;

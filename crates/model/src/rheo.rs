@@ -619,7 +619,7 @@ mod tests {
     /// tables are written.
     #[test]
     fn part_moduli_add_up_to_the_total() {
-        let mut config = Config::default();
+        let mut config = Config { run: crate::config::Run::classic(), ..Config::default() };
         config.bx.length = 10.0;
         config.bacteria.count = 1;
         config.polymers.chains = 4;

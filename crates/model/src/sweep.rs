@@ -213,9 +213,7 @@ impl Sweep {
             }
             (None, preset) => Config::preset(preset.as_deref().unwrap_or("default"))?,
         };
-        for (key, value) in &file.set {
-            base = base.with_override(key, value).with_context(|| format!("in [set] \"{key}\""))?;
-        }
+        base = base.with_overrides(file.set.iter().map(|(k, v)| (k.as_str(), v))).context("in [set]")?;
         let mut axes = Vec::new();
         for (key, spec) in &file.grid {
             if key == "run.seed" || key == "run.threads" {
@@ -279,16 +277,15 @@ impl Sweep {
 
     /// The configuration of point `p` (seed not yet set).
     pub fn point_config(&self, p: usize) -> Result<Config> {
-        let mut c = self.base.clone();
         let (case, values) = self.point_values(p);
-        if let Some(i) = case {
-            for (key, value) in &self.cases[i] {
-                c = c.with_override(key, value).with_context(|| format!("cases[{i}] \"{key}\" = {value}"))?;
-            }
-        }
-        for (axis, value) in self.axes.iter().zip(values) {
-            c = c.with_override(&axis.key, value).with_context(|| format!("grid.\"{}\" = {value}", axis.key))?;
-        }
+        // The case's keys, then the grid's values, set together and validated once.
+        let case_keys: Vec<(usize, &str, &toml::Value)> =
+            case.into_iter().flat_map(|i| self.cases[i].iter().map(move |(k, v)| (i, k.as_str(), v))).collect();
+        let mut what: Vec<String> = case_keys.iter().map(|(i, k, v)| format!("cases[{i}] \"{k}\" = {v}")).collect();
+        what.extend(self.axes.iter().zip(&values).map(|(axis, value)| format!("grid.\"{}\" = {value}", axis.key)));
+        let grid_keys = self.axes.iter().zip(values).map(|(axis, value)| (axis.key.as_str(), value));
+        let pairs: Vec<(&str, &toml::Value)> = case_keys.iter().map(|&(_, k, v)| (k, v)).chain(grid_keys).collect();
+        let mut c = self.base.with_overrides(pairs).with_context(|| format!("point {p}: {}", what.join(", ")))?;
         c.run.threads = self.threads_per_run;
         Ok(c)
     }
@@ -873,13 +870,13 @@ mod tests {
     #[test]
     fn cases_are_the_outermost_axis() {
         let text = "[grid]\n\"bacteria.sticky_fraction\" = [0.0, 0.7]\n\
-                    [[cases]]\n\"crosslinks.tau_g\" = 0.5\n[[cases]]\n\"crosslinks.e_a\" = 5.0\n\"crosslinks.tau_g\" = 5.0\n";
+                    [[cases]]\n\"crosslinks.tau_g\" = 0.4\n[[cases]]\n\"crosslinks.e_a\" = 5.0\n\"crosslinks.tau_g\" = 5.0\n";
         let s = Sweep::from_toml(text, Path::new(".")).unwrap();
         assert_eq!(s.n_points(), 4);
         let c = s.point_config(3).unwrap();
         assert_eq!((c.crosslinks.e_a, c.crosslinks.tau_g, c.bacteria.sticky_fraction), (5.0, 5.0, 0.7));
         let c = s.point_config(1).unwrap();
-        assert_eq!((c.crosslinks.e_a, c.crosslinks.tau_g, c.bacteria.sticky_fraction), (4.0, 0.5, 0.7));
+        assert_eq!((c.crosslinks.e_a, c.crosslinks.tau_g, c.bacteria.sticky_fraction), (4.0, 0.4, 0.7));
         assert_eq!(axis_columns(&s, 2), ["1", "0.0"]);
         let again = Sweep::from_toml(&s.resolved_toml().replace("base = \"base.toml\"\n", ""), Path::new(".")).unwrap();
         assert_eq!((&again.cases, again.n_points()), (&s.cases, 4));

@@ -45,7 +45,7 @@ struct Outcome {
 }
 
 fn config(bond: CrosslinkBond, dt: f64, bond_substeps: u32) -> Config {
-    let mut c = Config::default();
+    let mut c = Config { run: biofilm_model::config::Run::classic(), ..Config::default() };
     c.bx.length = 6.0;
     c.bacteria.count = 1;
     c.bacteria.radius = 1.0;

@@ -33,7 +33,7 @@ struct Row {
 }
 
 fn measure(integrator: Integrator, dt: f64, substeps: u32, time: f64) -> Row {
-    let mut c = Config::default();
+    let mut c = Config { run: biofilm_model::config::Run::classic(), ..Config::default() };
     c.crosslinks.k = 300.0;
     c.run.dt = dt;
     c.run.integrator = integrator;

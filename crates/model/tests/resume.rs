@@ -8,7 +8,7 @@ use biofilm_model::runner;
 use std::path::Path;
 
 fn config() -> Config {
-    let mut c = Config::default();
+    let mut c = Config { run: biofilm_model::config::Run::classic(), ..Config::default() };
     c.bx.length = 12.0;
     c.bacteria.count = 2;
     c.polymers.chains = 8;

@@ -9,7 +9,7 @@ use biofilm_model::rheo::{self, Mode, Protocol};
 use std::path::{Path, PathBuf};
 
 fn config() -> Config {
-    let mut c = Config::default();
+    let mut c = Config { run: biofilm_model::config::Run::classic(), ..Config::default() };
     c.bx.length = 10.0;
     c.bacteria.count = 1;
     c.polymers.chains = 4;

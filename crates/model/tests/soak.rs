@@ -3,7 +3,7 @@
 //! every crosslink between linkers of the right kinds, each linker holding at most one, none
 //! longer than R_max after an update, new ones formed within [r_min, r_max], the backbone
 //! unchanged and the crosslink count equal to the events' running balance — and the mean
-//! kinetic temperature at kBT. `soak_default_biofilm_briefly` runs 2 000 steps in the suite;
+//! reported temperature at kBT. `soak_default_biofilm_briefly` runs 2 000 steps (80 τ0) in the suite;
 //! `soak_default_biofilm` (ignored) runs 10^6 (`BIOFILM_SOAK_STEPS` changes that):
 //! `cargo test --release -p biofilm-model --test soak -- --ignored --nocapture`. It fails today:
 //! the shells leak slowly (README, "Known problem"). `BIOFILM_SOAK_COUNT_LEAKS=1` counts the
@@ -14,7 +14,7 @@ mod common;
 
 use anyhow::{Result, bail};
 use biofilm_analysis::stats::estimate_from;
-use biofilm_engine::thermo::{kinetic_temperature, total_momentum};
+use biofilm_engine::thermo::total_momentum;
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder::{self, bond_types};
 use biofilm_model::config::Config;
@@ -88,7 +88,8 @@ impl Operation for Invariants<'_> {
         if (n_pp + n_pb) as i64 != self.balance {
             bail!("step {k}: {} crosslinks, but the events leave {}", n_pp + n_pb, self.balance);
         }
-        self.record.temperatures.push(kinetic_temperature(sys));
+        // The temperature the run reports (the half-step velocities' under the midpoint sweep).
+        self.record.temperatures.push(bio.sim.thermo().temperature);
         if k.is_multiple_of(100_000) {
             let inside = self.record.inside.last().map_or(0, |x| x.1);
             eprintln!(
@@ -127,8 +128,10 @@ fn soak(steps: u64) -> (Vec<f64>, f64, usize) {
 }
 
 /// The mean of the temperatures after the first `skip` is kBT: within four standard errors
-/// (autocorrelation-corrected) plus 0.01 for velocity-Verlet DPD's excess at dt = 0.01 (0.0043
-/// for the pure fluid in LAMMPS, see the engine's dpd_fluid test; the stiff bonds add to it).
+/// (autocorrelation-corrected) plus 0.01 for the integrator's time-step error (velocity-Verlet
+/// DPD's excess at dt = 0.01 is 0.0043 for the pure fluid, see the engine's dpd_fluid test;
+/// the midpoint sweep's half-step temperature is 0.5 % low at dt = 0.04, README "Time step and
+/// integrator").
 fn assert_temperature(t: &[f64], skip: usize) {
     let e = estimate_from(t, skip);
     eprintln!("⟨T⟩ = {:.4} ± {:.4} over {} windows", e.mean, e.stderr, t.len() - skip);
@@ -139,7 +142,8 @@ fn assert_temperature(t: &[f64], skip: usize) {
 fn soak_default_biofilm_briefly() {
     let (t, p, beads) = soak(2_000);
     eprintln!("{beads} beads, largest |P| {p:e}");
-    assert_eq!(t.len(), 10);
+    // 2 000 steps of the default dt = 0.04 are 80 τ0: 40 windows of τ_G = 2.
+    assert_eq!(t.len(), 40);
     assert_temperature(&t, 0);
 }
 

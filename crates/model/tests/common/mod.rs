@@ -8,9 +8,11 @@ use biofilm_model::config::Config;
 use std::path::PathBuf;
 
 /// A small biofilm that builds and runs in seconds: two bacteria (radius 1.5, cylinder 2, 150
-/// shell beads) and eight chains of 20 in a box of 12, τ_G = 0.5, on 2 threads.
+/// shell beads) and eight chains of 20 in a box of 12, τ_G = 0.5, on 2 threads, under
+/// velocity Verlet at dt = 0.01 ([`biofilm_model::config::Run::classic`]: the tests of this
+/// system were written for it; those of the long step say so).
 pub fn small(seed: u64) -> Config {
-    let mut c = Config::default();
+    let mut c = Config { run: biofilm_model::config::Run::classic(), ..Config::default() };
     c.bx.length = 12.0;
     c.bacteria.count = 2;
     c.bacteria.radius = 1.5;
@@ -42,6 +44,10 @@ threads_per_run = 1
 "run.trajectory_every" = 5.0
 "run.checkpoint_every" = 2.0
 "crosslinks.tau_g" = 0.5
+"run.integrator" = "velocity-verlet"
+"run.dt" = 0.01
+"run.bond_substeps" = 1
+"run.skin" = 0.3
 [grid]
 "bacteria.sticky_fraction" = [0.1, 0.6]
 "#;
