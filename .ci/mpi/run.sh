@@ -54,6 +54,24 @@ for r in two moved; do
         || { echo "biofilm run under mpirun ($r): crosslink events differ from one process"; exit 1; }
     [ -f "$runs/$r/summary.json" ] || { echo "biofilm run under mpirun ($r) wrote no summary"; exit 1; }
 done
+# The accurate integration (shardlow-midpoint with bond substeps: the sweep in colour stages
+# across ranks, the substeps' ghost refreshes) under mpirun: a fixed grid gives the same bytes
+# on 1 and 2 threads per rank, and a run killed on 2 ranks resumes on 2 byte for byte.
+sed -e 's/^integrator = .*/integrator = "shardlow-midpoint"/' -e 's/^dt = .*/dt = 0.025/' \
+    -e 's/^bond_substeps = .*/bond_substeps = 4/' -e 's/^skin = .*/skin = 0.45/' \
+    .ci/mpi/small-biofilm.toml > "$runs/midpoint.toml"
+sed 's/^threads = 1/threads = 2/' "$runs/midpoint.toml" > "$runs/midpoint-threads2.toml"
+mpirun --oversubscribe -np 2 "$bin" run "$runs/midpoint.toml" --out "$runs/mid" --quiet > /dev/null
+mpirun --oversubscribe -np 2 "$bin" run "$runs/midpoint-threads2.toml" --out "$runs/mid-threads2" --quiet > /dev/null
+mpirun --oversubscribe -np 2 "$bin" run "$runs/midpoint.toml" --out "$runs/mid-moved" --quiet --stop-after 108
+mpirun --oversubscribe -np 2 "$bin" run --resume "$runs/mid-moved" --quiet > /dev/null
+for r in mid-threads2 mid-moved; do
+    for f in timeseries.csv events.csv trajectory.gsd; do
+        cmp "$runs/mid/$f" "$runs/$r/$f" || { echo "midpoint on 2 ranks ($r): $f differs"; exit 1; }
+    done
+done
+grep -q '"integrator": "shardlow-midpoint"\|integrator = "shardlow-midpoint"' "$runs/mid/config.toml" \
+    || { echo "the midpoint run did not record its integrator"; exit 1; }
 # An error on the ranks (here: the directory already holds a run) ends every rank with a message
 # instead of leaving them waiting on each other.
 if err=$(timeout 120 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/two" --quiet 2>&1); then
