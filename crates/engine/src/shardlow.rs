@@ -156,15 +156,23 @@ impl Sweep {
         let tallies = nl.phased_indexed(|k, slab| {
             let cached = found.map(|c| c.slabs[k].lock().expect("pair cache"));
             let cached = cached.as_deref();
-            match (measure, avx2) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: AVX2 was detected on this CPU.
-                (true, true) => unsafe { self.slab_avx2::<true>(slab, nl, inp, &shared, cached, part) },
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: as above.
-                (false, true) => unsafe { self.slab_avx2::<false>(slab, nl, inp, &shared, cached, part) },
-                (true, _) => self.slab::<true, false>(slab, nl, inp, &shared, cached, part),
-                (false, _) => self.slab::<false, false>(slab, nl, inp, &shared, cached, part),
+            // The selection is compiled out of the one-process sweep (every pair).
+            let filter = part != SweepPart::All;
+            macro_rules! slab {
+                ($m:literal, $f:literal) => {{
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        // SAFETY: AVX2 was detected on this CPU.
+                        return unsafe { self.slab_avx2::<$m, $f>(slab, nl, inp, &shared, cached, part) };
+                    }
+                    self.slab::<$m, false, $f>(slab, nl, inp, &shared, cached, part)
+                }};
+            }
+            match (measure, filter) {
+                (true, true) => slab!(true, true),
+                (true, false) => slab!(true, false),
+                (false, true) => slab!(false, true),
+                (false, false) => slab!(false, false),
             }
         });
         let mut total = SweepTally::default();
@@ -179,7 +187,7 @@ impl Sweep {
     /// the baseline build's, bit for bit).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn slab_avx2<const MEASURE: bool>(
+    unsafe fn slab_avx2<const MEASURE: bool, const FILTER: bool>(
         &self,
         slab: &Slab,
         nl: &NeighbourList,
@@ -188,18 +196,19 @@ impl Sweep {
         cached: Option<&SlabPairs>,
         part: SweepPart<'_>,
     ) -> SweepTally {
-        self.slab::<MEASURE, true>(slab, nl, inp, shared, cached, part)
+        self.slab::<MEASURE, true, FILTER>(slab, nl, inp, shared, cached, part)
     }
 
-    /// One slab's pairs (those `part` takes), particle by particle in cell order, each
-    /// particle's pairs in list order: (1) its partners within the cutoff, recorded by the pair kernel (`cached`) or
-    /// found here (branch-free compaction, in batches of at least [`BATCH`] pairs), then per
-    /// batch (2) their coefficients by type and noise keys, (3) each pair's decay c and noise
-    /// amplitude, which depend on the geometry only (vectorised), (4) the noise, [`LANES`]
-    /// pairs at a time, (5) the velocity updates, one pair after another. Neither the batching
+    /// One slab's pairs (those `part` takes; `FILTER` false for every pair), particle by
+    /// particle in cell order, each particle's pairs in list order: (1) its partners within the
+    /// cutoff, recorded by the pair kernel (`cached`) or found here (branch-free compaction, in
+    /// batches of at least [`BATCH`] pairs), then per batch (2) their coefficients by type and
+    /// noise keys, (3) each pair's decay c and noise amplitude, which depend on the geometry
+    /// only (vectorised), (4) the noise, [`LANES`] pairs at a time, (5) the velocity updates,
+    /// one pair after another. Neither the batching
     /// nor the source of the pairs changes a result: the updates run in the same order.
     #[inline(always)]
-    fn slab<const MEASURE: bool, const AVX2: bool>(
+    fn slab<const MEASURE: bool, const AVX2: bool, const FILTER: bool>(
         &self,
         slab: &Slab,
         nl: &NeighbourList,
@@ -243,7 +252,9 @@ impl Sweep {
                 let k = next;
                 next += 1;
                 let i = order[k] as usize;
-                let Some((n_below, below)) = part.rule(i) else { continue };
+                let Some((n_below, below)) = (if FILTER { part.rule(i) } else { Some((usize::MAX, true)) }) else {
+                    continue;
+                };
                 let pi = inp.pos[i];
                 let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
                 let start = m;
@@ -266,7 +277,7 @@ impl Sweep {
                                 *found.d[2].get_unchecked_mut(m) = d[2];
                                 *found.r2.get_unchecked_mut(m) = r2;
                                 *found.ux.get_unchecked_mut(m) = nz * u_shear;
-                                m += (r2 < rc2 && r2 > 0.0 && ((j as usize) < n_below) == below) as usize;
+                                m += (r2 < rc2 && r2 > 0.0 && (!FILTER || ((j as usize) < n_below) == below)) as usize;
                             }
                         }
                     };
