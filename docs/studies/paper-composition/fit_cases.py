@@ -11,7 +11,8 @@ on it and on its r < 1 points alone (where the r0 = 1 model need not give x = 0)
 beside the tables, and prints a markdown table: α, β (and r0) with their 95 % profile-likelihood
 intervals, χ²/dof, the crossover r* (x = 1/2) and ΔAIC = AIC(r0 = 1) − AIC(free r0).
 
-Standard library only. Usage: python3 fit_cases.py DIR [BIOFILM_BINARY]
+A case the fit refuses (a point whose replicas all give the same x, so that it has no error) gets
+one row saying why. Standard library only. Usage: python3 fit_cases.py DIR [BIOFILM_BINARY]
 """
 import csv
 import json
@@ -43,7 +44,15 @@ def main():
             args = [exe, "fit", "two-channel", table, "--bootstrap", "1000"]
             if tag == "all":
                 args += ["--plot", os.path.join(fits, f"case-{case}.svg")]
-            text = subprocess.run(args, check=True, capture_output=True, text=True).stdout
+            run = subprocess.run(args, capture_output=True, text=True)
+            if run.returncode != 0:
+                # A case the fit refuses (e.g. every replica at x = 1, so no error to weigh
+                # by): one row saying why, and the next case.
+                why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+                used = "all" if tag == "all" else "r < 1"
+                print(f"| {float(points[0]['k_cl']):g} | {points[0]['bond']} | {len(points)} | {used} | not fitted: {why} |  |  |  |  |  |  |")
+                continue
+            text = run.stdout
             with open(table.replace(".csv", ".json"), "w") as f:
                 f.write(text)
             fit = json.loads(text)["fit"]
