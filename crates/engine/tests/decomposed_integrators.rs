@@ -6,6 +6,7 @@
 //! - Velocity Verlet with 4 bond substeps (chains, rods, a chain bonded to a rod) at dt = 0.02
 //!   on 2x1x1, 1x1x3 and 2x2x2: every position and velocity within 1e-9 of one process after
 //!   100 steps (only the force sums' order differs), T and P to 1e-9.
+//! - The same under Lees–Edwards shear with z cut (1x1x2, 1x2x2).
 //! - Stiff chains (K = 300) under `shardlow-midpoint` at dt = 0.04 with 8 substeps on 2 ranks:
 //!   the bond-length spread within errors of one process.
 //!
@@ -144,6 +145,44 @@ fn bond_substeps_on_ranks_match_one_process() {
         assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
         assert!((t / th.temperature - 1.0).abs() < 1e-9, "{grid}: T {t} against {}", th.temperature);
         assert!((pr / th.pressure() - 1.0).abs() < 1e-9, "{grid}: P {pr} against {}", th.pressure());
+    }
+}
+
+/// Under Lees–Edwards shear (γ̇ = 0.5, started on the streaming profile, with the rods and the
+/// chain bonded to one), velocity Verlet with 4 bond substeps, whose substeps move the strain:
+/// with z cut (1x1x2, 1x2x2: the ghosts across the sheared boundary carry the flow) every
+/// position and velocity within 1e-9 of one process after 100 steps.
+#[test]
+fn sheared_bond_substeps_on_ranks_match_one_process() {
+    let (mut sys, dpd, step) = with_rods();
+    common::start_on_profile(&mut sys, 0.5);
+    let shear = Shear::Steady { rate: 0.5, start: step as f64 * 0.02 };
+    let s = Settings { bond_substeps: 4, shear, ..settings(Integrator::VelocityVerlet, 0.02, 1) };
+    let mut one = Simulation::new_at(sys.clone(), dpd.clone(), s.clone(), step).unwrap();
+    one.run(100).unwrap();
+    let bx = one.system.bx;
+    for grid in ["1x1x2", "1x2x2"] {
+        let g = RankGrid::parse(grid).unwrap();
+        let mut out = ThreadComm::run(g.ranks(), |comm: &dyn Comm| {
+            let mut d = Decomposed::new(comm, &sys, dpd.clone(), s.clone(), Some(g), step).unwrap();
+            d.run(100).unwrap();
+            d.gather()
+        });
+        let p = out.swap_remove(0);
+        let (mut dr, mut dv) = (0.0f64, 0.0f64);
+        for t in 0..p.len() as u32 {
+            let (i, j) = (p.index_of(t), one.system.particles.index_of(t));
+            let q = &one.system.particles;
+            let (d, nz) = bx.minimum_image_with_count(std::array::from_fn(|k| p.pos[i][k] - q.pos[j][k]));
+            let mut w: [f64; 3] = std::array::from_fn(|k| p.vel[i][k] - q.vel[j][k]);
+            w[0] -= nz * bx.shear_velocity();
+            for k in 0..3 {
+                dr = dr.max(d[k].abs());
+                dv = dv.max(w[k].abs());
+            }
+        }
+        eprintln!("sheared, 4 substeps, {grid}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}");
+        assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
     }
 }
 
