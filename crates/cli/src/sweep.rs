@@ -128,7 +128,8 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
             None => Decomposition::Whole,
             Some(comm) => Decomposition::Ranks { comm, grid: None },
         };
-        let finished = sweep::run_replica_on(&s, &args.out, point, replica, decomposition)?;
+        let mut restarted = |p: usize, r: usize| println!("point {p} replica {r}: {RESTART_NOTE}");
+        let finished = sweep::run_replica_on(&s, &args.out, point, replica, decomposition, &mut restarted)?;
         if finished {
             println!(
                 "point {point} replica {replica} done; gather with `biofilm sweep --collect {}`",

@@ -801,13 +801,16 @@ pub fn slurm_script(sweep: &Sweep, out: &Path, exe: &str, tasks_per_point: usize
 /// Runs (or resumes) replica `replica` of point `point` of the sweep prepared in `out` on
 /// `decomposition` (collective on ranks: every rank calls it; rank 0 writes). The directory
 /// must already hold this sweep (`biofilm sweep --emit-slurm` prepares it), since ranks must not
-/// race to write it. True when the run finished (or had finished before).
+/// race to write it. True when the run finished (or had finished before). `restarted` hears of
+/// every run of a lengthened sweep that had finished without a checkpoint and is run again
+/// from step 0 ([`prepare`]; on rank 0).
 pub fn run_replica_on(
     sweep: &Sweep,
     out: &Path,
     point: usize,
     replica: usize,
     decomposition: Decomposition,
+    restarted: &mut dyn FnMut(usize, usize),
 ) -> Result<bool> {
     if !out.join("sweep.toml").exists() {
         bail!(
@@ -818,7 +821,9 @@ pub fn run_replica_on(
     // Rank 0 checks the directory (and, for a lengthened sweep, rewrites base.toml): ranks must
     // not write the same file side by side, and an error there ends them all.
     if decomposition.is_root() {
-        prepare(sweep, out)?;
+        for (p, r) in prepare(sweep, out)? {
+            restarted(p, r);
+        }
     }
     if replica >= sweep.replicas {
         bail!("--replica {replica}: allowed: 0 to {} (the sweep has {} replicas)", sweep.replicas - 1, sweep.replicas);

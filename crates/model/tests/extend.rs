@@ -98,6 +98,16 @@ fn a_sweep_lengthened_continues_its_runs() {
         let a = fs::read(j.dir.join("timeseries.csv")).unwrap();
         assert!(a == fs::read(fresh.join("runs").join(name).join("timeseries.csv")).unwrap(), "{name:?}");
     }
+    // The one-replica path (`--point K --replica R`, what a Slurm array task runs) hears of the
+    // runs that must start again too: lengthened to 12, with another run's checkpoint gone.
+    let longer = spec().replace("\"run.production\" = 6.0", "\"run.production\" = 12.0");
+    let longer = Sweep::from_toml(&longer, Path::new(".")).unwrap();
+    fs::remove_file(dir.join("runs/p0000-r00/checkpoint.json")).unwrap();
+    let mut heard = Vec::new();
+    let whole = biofilm_model::dynamics::Decomposition::Whole;
+    assert!(sweep::run_replica_on(&longer, &dir, 1, 0, whole, &mut |p, r| heard.push((p, r))).unwrap());
+    assert_eq!(heard, [(0, 0)]);
+    assert_eq!(rows(&dir), 52);
     // Against the lengthened sweep (production 10): a shorter production, or another seed.
     let lengthened = spec().replace("\"run.production\" = 6.0", "\"run.production\" = 10.0");
     for (from, to) in [("\"run.production\" = 10.0", "\"run.production\" = 8.0"), ("seed = 3", "seed = 4")] {
