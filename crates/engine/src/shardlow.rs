@@ -75,7 +75,7 @@ pub enum SweepPart<'a> {
 
 impl SweepPart<'_> {
     /// For the particle stored at `i`: `None` if none of its pairs is taken, else
-    /// `Some(below)`, taking a partner j exactly when (j < n) == below.
+    /// `Some((n, below))`, taking a partner j exactly when (j < n) == below.
     #[inline(always)]
     fn rule(self, i: usize) -> Option<(usize, bool)> {
         match self {
@@ -205,8 +205,8 @@ impl Sweep {
     /// batches of at least [`BATCH`] pairs), then per batch (2) their coefficients by type and
     /// noise keys, (3) each pair's decay c and noise amplitude, which depend on the geometry
     /// only (vectorised), (4) the noise, [`LANES`] pairs at a time, (5) the velocity updates,
-    /// one pair after another. Neither the batching
-    /// nor the source of the pairs changes a result: the updates run in the same order.
+    /// one pair after another. Neither the batching nor the source of the pairs changes a
+    /// result: the updates run in the same order.
     #[inline(always)]
     fn slab<const MEASURE: bool, const AVX2: bool, const FILTER: bool>(
         &self,

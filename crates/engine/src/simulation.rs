@@ -253,9 +253,29 @@ fn pair_inputs<'a>(
     }
 }
 
+/// The pair force the kernel computes under `integrator` and the thermostat sweep beside it:
+/// `dpd` itself and none under velocity Verlet; under the Shardlow integrators `dpd` less the
+/// thermostat of the pairs of free particles, which the sweep takes (none if no such pair has
+/// a γ). The same for one process and for a rank's domain.
+pub(crate) fn thermostat_split(
+    system: &System,
+    dpd: &DpdForce,
+    integrator: Integrator,
+) -> Result<(DpdForce, Option<Sweep>), EngineError> {
+    Ok(match integrator {
+        Integrator::VelocityVerlet => (dpd.clone(), None),
+        Integrator::Shardlow | Integrator::ShardlowMidpoint => {
+            let (forces, gamma) = dpd.split_thermostat(&free_types(system)?);
+            let masses: Vec<f64> = system.types.iter().map(|t| t.mass).collect();
+            let sweep = Sweep::new(gamma, &masses, dpd.cutoff(), dpd.kt());
+            (forces, sweep.is_active().then_some(sweep))
+        }
+    })
+}
+
 /// The particle types that hold free particles only (a type with no particle counts as free),
 /// or an error naming a type that holds both free particles and rigid-body beads.
-pub(crate) fn free_types(system: &System) -> Result<Vec<bool>, EngineError> {
+fn free_types(system: &System) -> Result<Vec<bool>, EngineError> {
     let n = system.types.len();
     let (mut free, mut rigid) = (vec![false; n], vec![false; n]);
     let p = &system.particles;
@@ -358,16 +378,7 @@ impl Simulation {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
         })?;
         let nl = NeighbourList::new(&system.bx, dpd.cutoff(), settings.skin);
-        let (kernel_dpd, sweep) = match settings.integrator {
-            Integrator::VelocityVerlet => (dpd.clone(), None),
-            Integrator::Shardlow | Integrator::ShardlowMidpoint => {
-                let swept = free_types(&system)?;
-                let (forces, gamma) = dpd.split_thermostat(&swept);
-                let masses: Vec<f64> = system.types.iter().map(|t| t.mass).collect();
-                let sweep = Sweep::new(gamma, &masses, dpd.cutoff(), dpd.kt());
-                (forces, sweep.is_active().then_some(sweep))
-            }
-        };
+        let (kernel_dpd, sweep) = thermostat_split(&system, &dpd, settings.integrator)?;
         let mut system = system;
         let (strain, rate) = settings.shear.at(step as f64 * settings.dt);
         system.bx.set_shear(strain, rate);

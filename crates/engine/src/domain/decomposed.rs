@@ -62,7 +62,7 @@ use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
 use crate::rigid::RigidBody;
 use crate::shardlow::{Sweep, SweepInputs, SweepPart, SweepTally};
-use crate::simulation::{Integrator, Settings, Shear, free_types};
+use crate::simulation::{Integrator, Settings, Shear, thermostat_split};
 use crate::snapshot::SimulationState;
 use crate::system::{ParticleType, System};
 use crate::tensor::Sym3;
@@ -327,15 +327,7 @@ impl<'c> Decomposed<'c> {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(settings.threads).build().map_err(|e| {
             EngineError::invalid("threads", settings.threads, format!("a thread count the OS allows ({e})"))
         })?;
-        let (kernel_dpd, sweep) = match settings.integrator {
-            Integrator::VelocityVerlet => (dpd.clone(), None),
-            Integrator::Shardlow | Integrator::ShardlowMidpoint => {
-                let (forces, gamma) = dpd.split_thermostat(&free_types(system)?);
-                let masses: Vec<f64> = system.types.iter().map(|t| t.mass).collect();
-                let sweep = Sweep::new(gamma, &masses, dpd.cutoff(), dpd.kt());
-                (forces, sweep.is_active().then_some(sweep))
-            }
-        };
+        let (kernel_dpd, sweep) = thermostat_split(system, &dpd, settings.integrator)?;
         // The owned particles, wrapped into the global box and moved into the local frame.
         let mut particles = Particles::default();
         let src = &system.particles;
@@ -606,9 +598,7 @@ impl<'c> Decomposed<'c> {
                 bad = bad.min(b.members[0]);
             }
         }
-        if self.settings.shear != Shear::None {
-            self.set_strain(self.settings.shear.at((self.step + 1) as f64 * dt));
-        }
+        self.set_strain(self.settings.shear.at((self.step + 1) as f64 * dt));
         self.place_beads();
         let affine = self.affine(dg);
         let p = &self.particles;
