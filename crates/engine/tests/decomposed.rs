@@ -49,25 +49,6 @@ fn settings(threads: usize) -> Settings {
     Settings { threads, seed: 11, ..Settings::default() }
 }
 
-/// Unwrapped position of the particle with tag `t`.
-fn unwrapped(sys: &System, p: &Particles, t: u32) -> [f64; 3] {
-    let i = p.index_of(t);
-    sys.bx.unwrap(p.pos[i], p.image[i])
-}
-
-fn largest_difference(sys: &System, a: &Particles, b: &Particles) -> (f64, f64) {
-    let (mut dr, mut dv) = (0.0f64, 0.0f64);
-    for t in 0..a.len() as u32 {
-        let (ra, rb) = (unwrapped(sys, a, t), unwrapped(sys, b, t));
-        let (va, vb) = (a.vel[a.index_of(t)], b.vel[b.index_of(t)]);
-        for k in 0..3 {
-            dr = dr.max((ra[k] - rb[k]).abs());
-            dv = dv.max((va[k] - vb[k]).abs());
-        }
-    }
-    (dr, dv)
-}
-
 /// Runs `steps` on `n` ranks (grid `grid`, or chosen) with `threads` each; returns the gathered
 /// particles, T and P at the end, and the rebuild count.
 fn decomposed_run(
@@ -98,7 +79,7 @@ fn check_against_one_process((sys, dpd, step): (System, DpdForce, u64)) {
     let th = one.thermo();
     for (n, grid) in [(1, None), (2, Some("2x1x1")), (3, None), (4, Some("2x2x1")), (8, Some("2x2x2"))] {
         let (p, t, pr, rebuilds) = decomposed_run(&sys, &dpd, step, n, grid, 1, 100);
-        let (dr, dv) = largest_difference(&sys, &p, &one.system.particles);
+        let (dr, dv) = common::largest_difference(&sys, &p, &one.system.particles);
         eprintln!("{n} ranks {grid:?}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}, {rebuilds} rebuilds");
         assert!(rebuilds > 3, "the run crossed several rebuilds (migrations): {rebuilds}");
         assert!(dr < 1e-9 && dv < 1e-9, "{n} ranks: |Δr| = {dr:e}, |Δv| = {dv:e}");
@@ -193,7 +174,7 @@ fn a_state_from_two_ranks_resumes_on_three_and_in_one_process() {
             d.gather()
         });
         let resumed = out.swap_remove(0);
-        let (dr, dv) = largest_difference(&sys, &resumed, &whole);
+        let (dr, dv) = common::largest_difference(&sys, &resumed, &whole);
         eprintln!("resumed on {n} ranks: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}");
         if n == 2 {
             assert_eq!((resumed.pos, resumed.vel), (whole.pos.clone(), whole.vel.clone()), "same ranks: bit for bit");
@@ -203,27 +184,9 @@ fn a_state_from_two_ranks_resumes_on_three_and_in_one_process() {
     }
     let mut one = Simulation::from_state(read(), dpd.clone(), settings(1)).unwrap();
     one.run(50).unwrap();
-    let (dr, dv) = largest_difference(&sys, &one.system.particles, &whole);
+    let (dr, dv) = common::largest_difference(&sys, &one.system.particles, &whole);
     eprintln!("resumed in one process: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}");
     assert!(dr < 1e-9 && dv < 1e-9, "one process: |Δr| = {dr:e}, |Δv| = {dv:e}");
-}
-
-/// The largest position and velocity differences by tag in the sheared box `bx`: positions as
-/// minimum images (the two runs wrap at different times, each across the sheared boundary at
-/// its own offset), velocities corrected by the velocity jump of that image.
-fn sheared_difference(bx: &biofilm_engine::PeriodicBox, a: &Particles, b: &Particles) -> (f64, f64) {
-    let (mut dr, mut dv) = (0.0f64, 0.0f64);
-    for t in 0..a.len() as u32 {
-        let (i, j) = (a.index_of(t), b.index_of(t));
-        let (d, nz) = bx.minimum_image_with_count(std::array::from_fn(|k| a.pos[i][k] - b.pos[j][k]));
-        let mut w: [f64; 3] = std::array::from_fn(|k| a.vel[i][k] - b.vel[j][k]);
-        w[0] -= nz * bx.shear_velocity();
-        for k in 0..3 {
-            dr = dr.max(d[k].abs());
-            dv = dv.max(w[k].abs());
-        }
-    }
-    (dr, dv)
 }
 
 /// Under steady Lees–Edwards shear (γ̇ = 0.5, started on the streaming profile, with the rods):
@@ -246,7 +209,7 @@ fn lees_edwards_shear_across_domains_matches_one_process() {
             (d.gather(), d.thermo(), d.rebuilds())
         });
         let (p, th, rebuilds) = out.swap_remove(0);
-        let (dr, dv) = sheared_difference(&one.system.bx, &p, &one.system.particles);
+        let (dr, dv) = common::sheared_difference(&one.system.bx, &p, &one.system.particles);
         let (pxz, want) = (th.pressure_tensor().0[4], reference.pressure_tensor().0[4]);
         eprintln!(
             "sheared, {grid}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}, P_xz {pxz:.6} against {want:.6}, {rebuilds} rebuilds"
@@ -366,7 +329,7 @@ fn bonds_made_and_broken(substeps: u32) {
             assert!((x.2 - y.2).abs() < 1e-9, "window {w}: {x:?} against {y:?}");
         }
     }
-    let (dr, dv) = largest_difference(&sys, &p, &one.system.particles);
+    let (dr, dv) = common::largest_difference(&sys, &p, &one.system.particles);
     eprintln!(
         "kinetics on 3 ranks: {} candidates over 10 windows, |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}",
         lists.iter().map(Vec::len).sum::<usize>()
@@ -437,7 +400,7 @@ fn bonded_pairs_excluded_as_in_one_process() {
             (d.gather(), d.thermo().pressure())
         });
         let (p, pressure) = out.swap_remove(0);
-        let (dr, dv) = largest_difference(&sys, &p, &one.system.particles);
+        let (dr, dv) = common::largest_difference(&sys, &p, &one.system.particles);
         assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
         assert!((pressure / reference - 1.0).abs() < 1e-9, "{grid}: P {pressure} against {reference}");
     }

@@ -109,20 +109,6 @@ fn sweeps_on_ranks_conserve_momentum_and_reproduce() {
     assert!(bits(&out.swap_remove(0)) == bits(&whole), "the run resumed on 2 ranks differs");
 }
 
-/// The largest position and velocity differences by tag between gathered particles.
-fn largest_difference(sys: &System, a: &Particles, b: &Particles) -> (f64, f64) {
-    let (mut dr, mut dv) = (0.0f64, 0.0f64);
-    for t in 0..a.len() as u32 {
-        let (i, j) = (a.index_of(t), b.index_of(t));
-        let (ra, rb) = (sys.bx.unwrap(a.pos[i], a.image[i]), sys.bx.unwrap(b.pos[j], b.image[j]));
-        for k in 0..3 {
-            dr = dr.max((ra[k] - rb[k]).abs());
-            dv = dv.max((a.vel[i][k] - b.vel[j][k]).abs());
-        }
-    }
-    (dr, dv)
-}
-
 #[test]
 fn bond_substeps_on_ranks_match_one_process() {
     let (sys, dpd, step) = with_rods();
@@ -139,7 +125,7 @@ fn bond_substeps_on_ranks_match_one_process() {
             (d.gather(), t.temperature, t.pressure(), d.rebuilds())
         });
         let (p, t, pr, rebuilds) = out.swap_remove(0);
-        let (dr, dv) = largest_difference(&sys, &p, &one.system.particles);
+        let (dr, dv) = common::largest_difference(&sys, &p, &one.system.particles);
         eprintln!("4 substeps on {grid}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}, {rebuilds} rebuilds");
         assert!(rebuilds > 3, "{grid}: {rebuilds} rebuilds");
         assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
@@ -169,18 +155,7 @@ fn sheared_bond_substeps_on_ranks_match_one_process() {
             d.gather()
         });
         let p = out.swap_remove(0);
-        let (mut dr, mut dv) = (0.0f64, 0.0f64);
-        for t in 0..p.len() as u32 {
-            let (i, j) = (p.index_of(t), one.system.particles.index_of(t));
-            let q = &one.system.particles;
-            let (d, nz) = bx.minimum_image_with_count(std::array::from_fn(|k| p.pos[i][k] - q.pos[j][k]));
-            let mut w: [f64; 3] = std::array::from_fn(|k| p.vel[i][k] - q.vel[j][k]);
-            w[0] -= nz * bx.shear_velocity();
-            for k in 0..3 {
-                dr = dr.max(d[k].abs());
-                dv = dv.max(w[k].abs());
-            }
-        }
+        let (dr, dv) = common::sheared_difference(&bx, &p, &one.system.particles);
         eprintln!("sheared, 4 substeps, {grid}: |Δr| ≤ {dr:.1e}, |Δv| ≤ {dv:.1e}");
         assert!(dr < 1e-9 && dv < 1e-9, "{grid}: |Δr| = {dr:e}, |Δv| = {dv:e}");
     }

@@ -5,7 +5,7 @@ use biofilm_engine::setup::FluidSpec;
 #[allow(unused_imports)]
 pub use biofilm_engine::setup::{add_shells, bond_to_nearest_free};
 use biofilm_engine::thermo::total_momentum;
-use biofilm_engine::{DpdForce, Settings, Simulation, SimulationState, System};
+use biofilm_engine::{DpdForce, Particles, Settings, Simulation, SimulationState, System};
 
 #[allow(unused_imports)]
 pub use biofilm_analysis::stats::block_mean_err;
@@ -102,4 +102,37 @@ pub fn conserves_reproduces_resumes(
     resumed.run(more).unwrap();
     assert_eq!(snapshot(&a), snapshot(&resumed), "the resumed run differs");
     Checked { state, snapshot: snap, dpd, settings }
+}
+
+/// The largest position (unwrapped in `sys`'s box) and velocity differences, by tag, between
+/// two copies of a system's particles.
+pub fn largest_difference(sys: &System, a: &Particles, b: &Particles) -> (f64, f64) {
+    let (mut dr, mut dv) = (0.0f64, 0.0f64);
+    for t in 0..a.len() as u32 {
+        let (i, j) = (a.index_of(t), b.index_of(t));
+        let (ra, rb) = (sys.bx.unwrap(a.pos[i], a.image[i]), sys.bx.unwrap(b.pos[j], b.image[j]));
+        for k in 0..3 {
+            dr = dr.max((ra[k] - rb[k]).abs());
+            dv = dv.max((a.vel[i][k] - b.vel[j][k]).abs());
+        }
+    }
+    (dr, dv)
+}
+
+/// The largest position and velocity differences by tag in the sheared box `bx`: positions as
+/// minimum images (the two runs wrap at different times, each across the sheared boundary at
+/// its own offset), velocities corrected by the velocity jump of that image.
+pub fn sheared_difference(bx: &biofilm_engine::PeriodicBox, a: &Particles, b: &Particles) -> (f64, f64) {
+    let (mut dr, mut dv) = (0.0f64, 0.0f64);
+    for t in 0..a.len() as u32 {
+        let (i, j) = (a.index_of(t), b.index_of(t));
+        let (d, nz) = bx.minimum_image_with_count(std::array::from_fn(|k| a.pos[i][k] - b.pos[j][k]));
+        let mut w: [f64; 3] = std::array::from_fn(|k| a.vel[i][k] - b.vel[j][k]);
+        w[0] -= nz * bx.shear_velocity();
+        for k in 0..3 {
+            dr = dr.max(d[k].abs());
+            dv = dv.max(w[k].abs());
+        }
+    }
+    (dr, dv)
 }
