@@ -652,23 +652,14 @@ impl<'c> Decomposed<'c> {
         let hd = 0.5 * delta;
         let p = &mut self.particles;
         let bonds = &self.bonds;
-        let movers: Vec<usize> = (0..self.n_free).filter(|&i| bonds.count_of(p.tag[i]) > 0).collect();
+        let (movers, rest): (Vec<usize>, Vec<usize>) = (0..self.n_free).partition(|&i| bonds.count_of(p.tag[i]) > 0);
         let mut bad = u32::MAX;
         let span = delta * count as f64;
-        let mut moving = vec![false; self.n_free];
         // The bead copies with bonds: the only ones the bonds push, and the only ones placed
         // between the substeps (the step places all of them after its substeps).
-        let bonded_beads: Vec<usize> = (0..self.beads.len())
-            .filter(|&k| {
-                let b = &self.beads[k];
-                bonds.count_of(self.bodies[b.body].members[b.member]) > 0
-            })
-            .collect();
-        let bead_copies: Vec<LocalBead> = bonded_beads.iter().map(|&k| self.beads[k]).collect();
-        for &i in &movers {
-            moving[i] = true;
-        }
-        for i in (0..self.n_free).filter(|&i| !moving[i]) {
+        let bonded_beads: Vec<LocalBead> =
+            self.beads.iter().filter(|b| bonds.count_of(self.bodies[b.body].members[b.member]) > 0).copied().collect();
+        for i in rest {
             let mut d2 = 0.0;
             for k in 0..3 {
                 let d = span * p.vel[i][k];
@@ -679,7 +670,7 @@ impl<'c> Decomposed<'c> {
                 bad = bad.min(p.tag[i]);
             }
         }
-        let (mut fast, mut body_ft) = self.bond_forces(&bead_copies);
+        let (mut fast, mut body_ft) = self.bond_forces(&bonded_beads);
         let inv_mass = self.inv_mass.clone();
         let kick = |p: &mut Particles, fast: &[[f64; 3]]| {
             for &i in &movers {
@@ -706,12 +697,10 @@ impl<'c> Decomposed<'c> {
                 b.kick_with(hd, [ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
                 b.drift(delta);
             }
-            if self.settings.shear != Shear::None {
-                self.set_strain(self.settings.shear.at((self.step as f64 + (k + 1) as f64 / n as f64) * dt));
-            }
+            self.set_strain(self.settings.shear.at((self.step as f64 + (k + 1) as f64 / n as f64) * dt));
             self.place_beads_of(Some(&bonded_beads));
             self.update_bonded_ghosts();
-            (fast, body_ft) = self.bond_forces(&bead_copies);
+            (fast, body_ft) = self.bond_forces(&bonded_beads);
             kick(&mut self.particles, &fast);
             for (b, ft) in self.bodies.iter_mut().zip(body_ft.chunks_exact(6)) {
                 b.kick_with(hd, [ft[0], ft[1], ft[2]], [ft[3], ft[4], ft[5]]);
@@ -879,19 +868,17 @@ impl<'c> Decomposed<'c> {
         self.place_beads_of(None);
     }
 
-    /// [`Self::place_beads`] for the beads `which` (indices into `beads`, ascending) alone, or
-    /// all of them.
-    fn place_beads_of(&mut self, which: Option<&[usize]>) {
-        let n = which.map_or(self.beads.len(), <[usize]>::len);
-        let at = |k: usize| which.map_or(k, |w| w[k]);
+    /// [`Self::place_beads`] for the bead copies `which` (sorted by body) alone, or all of them.
+    fn place_beads_of(&mut self, which: Option<&[LocalBead]>) {
+        let beads = which.unwrap_or(&self.beads);
         let p = &mut self.particles;
         let mut k = 0;
-        while k < n {
-            let index = self.beads[at(k)].body;
+        while k < beads.len() {
+            let index = beads[k].body;
             let body = &self.bodies[index];
             let motion = body.motion_of_members();
-            while k < n && self.beads[at(k)].body == index {
-                let bead = &self.beads[at(k)];
+            while k < beads.len() && beads[k].body == index {
+                let bead = &beads[k];
                 let (s, mut v) = motion(bead.member);
                 let shift = Self::bead_shift(&self.global, self.strain, bead.image);
                 for c in 0..3 {
