@@ -278,14 +278,19 @@ impl Sweep {
     /// The configuration of point `p` (seed not yet set).
     pub fn point_config(&self, p: usize) -> Result<Config> {
         let (case, values) = self.point_values(p);
-        // The case's keys, then the grid's values, set together and validated once.
-        let case_keys: Vec<(usize, &str, &toml::Value)> =
-            case.into_iter().flat_map(|i| self.cases[i].iter().map(move |(k, v)| (i, k.as_str(), v))).collect();
-        let mut what: Vec<String> = case_keys.iter().map(|(i, k, v)| format!("cases[{i}] \"{k}\" = {v}")).collect();
-        what.extend(self.axes.iter().zip(&values).map(|(axis, value)| format!("grid.\"{}\" = {value}", axis.key)));
-        let grid_keys = self.axes.iter().zip(values).map(|(axis, value)| (axis.key.as_str(), value));
-        let pairs: Vec<(&str, &toml::Value)> = case_keys.iter().map(|&(_, k, v)| (k, v)).chain(grid_keys).collect();
-        let mut c = self.base.with_overrides(pairs).with_context(|| format!("point {p}: {}", what.join(", ")))?;
+        // The case's keys (with the case), then the grid's values, set together and validated
+        // once.
+        let case_keys = case.into_iter().flat_map(|i| self.cases[i].iter().map(move |(k, v)| (Some(i), k.as_str(), v)));
+        let grid_keys = self.axes.iter().zip(values).map(|(axis, value)| (None, axis.key.as_str(), value));
+        let keys: Vec<(Option<usize>, &str, &toml::Value)> = case_keys.chain(grid_keys).collect();
+        let what = || {
+            let named = keys.iter().map(|(case, k, v)| match case {
+                Some(i) => format!("cases[{i}] \"{k}\" = {v}"),
+                None => format!("grid.\"{k}\" = {v}"),
+            });
+            format!("point {p}: {}", named.collect::<Vec<_>>().join(", "))
+        };
+        let mut c = self.base.with_overrides(keys.iter().map(|&(_, k, v)| (k, v))).with_context(what)?;
         c.run.threads = self.threads_per_run;
         Ok(c)
     }
