@@ -25,6 +25,11 @@ pub enum ConfigError {
     },
 }
 
+/// The largest ω·h a bond may take, ω = 2√K its angular frequency and h the bond substep
+/// ([`Config::validate`]): velocity Verlet's bond-length variance is then about (ω h)²/4 = 10 %
+/// too wide.
+pub const MAX_OMEGA_STEP: f64 = 0.63;
+
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> ConfigError {
     ConfigError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
 }
@@ -283,7 +288,8 @@ impl Default for Crosslinks {
             bond: CrosslinkBond::Harmonic,
             // Ours: the wall takes the outer half of the range between l_CL and R_max and
             // reaches 20 kBT at R_max, so a crosslink gets there with a weight of about e^−20,
-            // while its stiffness 2ε/0.25² = 640 kBT/rc² keeps ω·dt = 0.25 at dt = 0.01.
+            // while its stiffness ε/0.25² = 320 kBT/rc² (U = K x²) keeps ω·dt = 2√K·dt = 0.36
+            // at dt = 0.01.
             wall_from: 0.75,
             wall_energy: 20.0,
             scheme: Scheme::Ssa,
@@ -614,6 +620,7 @@ impl Config {
         if r.bond_substeps == 0 {
             return Err(invalid("run.bond_substeps", r.bond_substeps, "at least 1 (1 = no substeps)"));
         }
+        self.stiffness_fits_step()?;
         non_negative("run.settle", r.settle)?;
         positive("run.settle_repulsion", r.settle_repulsion)?;
         positive("run.skin", r.skin)?;
@@ -654,6 +661,42 @@ impl Config {
                 "box.length",
                 self.bx.length,
                 format!("at least twice cutoff + skin = {}", 2.0 * range),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses a bond too stiff for the step it is integrated with. The stiffest bond is the
+    /// backbone or the crosslink (with the `confined` wall's stiffness ε/(R_max − wall_from)²
+    /// added), U = K (l − l0)², between two beads of unit mass: ω = √(2K/μ) = 2√K with μ = ½.
+    /// Velocity Verlet samples such an oscillator's ⟨(l − l0)²⟩ too wide by about (ω h)²/4 at
+    /// the substep h = dt / bond_substeps (and is unstable at ω h = 2), so ω h is held at or
+    /// below [`MAX_OMEGA_STEP`]: 10 % on the bond-length variance.
+    fn stiffness_fits_step(&self) -> Result<(), ConfigError> {
+        let x = &self.crosslinks;
+        let wall = match x.bond {
+            CrosslinkBond::Harmonic => 0.0,
+            CrosslinkBond::Confined => x.wall_energy / (x.r_break - x.wall_from).powi(2),
+        };
+        let (k, which) = if self.polymers.bond_k >= x.k + wall {
+            (self.polymers.bond_k, format!("the backbone's K_p = {}", self.polymers.bond_k))
+        } else if wall > 0.0 {
+            (x.k + wall, format!("the confined crosslink's K_CL + ε/(R_max − wall_from)² = {}", x.k + wall))
+        } else {
+            (x.k, format!("the crosslink's K_CL = {}", x.k))
+        };
+        let omega = 2.0 * k.sqrt();
+        let r = &self.run;
+        let h = r.dt / f64::from(r.bond_substeps);
+        if omega * h > MAX_OMEGA_STEP {
+            let needed = (omega * r.dt / MAX_OMEGA_STEP).ceil();
+            return Err(invalid(
+                "run.bond_substeps",
+                r.bond_substeps,
+                format!(
+                    "at least {needed} at dt = {} for {which} (kBT/rc², U = K (l − l0)²): ω = 2√K = {omega:.1} per τ0 and ω·dt/bond_substeps must stay ≤ {MAX_OMEGA_STEP}, where velocity Verlet widens the bond-length variance by about 10 % (or lower run.dt)",
+                    r.dt
+                ),
             ));
         }
         Ok(())
@@ -902,6 +945,11 @@ mod tests {
             ("[box]\nlength = 8.0\n", "box.length"),
             ("[run]\ndt = 0.0\n", "run.dt"),
             ("[run]\nbond_substeps = 0\n", "run.bond_substeps"),
+            ("[crosslinks]\nk = 300.0\n[run]\nbond_substeps = 1\n", "at least 3 at dt = 0.04"),
+            (
+                "[polymers]\nbond_k = 2000.0\n[run]\nintegrator = \"velocity-verlet\"\ndt = 0.01\nbond_substeps = 1\nskin = 0.3\n",
+                "K_p = 2000",
+            ),
             ("[run]\nintegrator = \"leapfrog\"\n", "integrator"),
             ("[crosslinks]\ntau_g = 0.015\n", "crosslinks.tau_g"),
             ("[crosslinks]\nscheme = \"fast\"\n", "scheme"),
