@@ -338,21 +338,32 @@ impl RigidBody {
 
     /// Sets the beads' positions (keeping their image counts) and velocities from the body.
     pub fn place_members(&self, bx: &PeriodicBox, p: &mut Particles) {
-        let rot = rotation_matrix(self.quat);
-        let omega = self.omega();
-        for (&tag, d) in self.members.iter().zip(&self.offsets) {
+        let motion = self.motion_of_members();
+        for (k, &tag) in self.members.iter().enumerate() {
             let i = p.index_of(tag);
-            let s = matvec(&rot, *d);
-            let img = p.image[i];
-            let shift = bx.image_displacement(img);
-            let w = cross(omega, s);
-            for k in 0..3 {
-                p.pos[i][k] = self.com[k] + s[k] - shift[k];
-                p.vel[i][k] = self.vel[k] + w[k];
-            }
-            // Under Lees–Edwards shear the bead's image moves relative to the box.
-            p.vel[i][0] -= bx.image_velocity(img);
+            self.place_member(bx, p, i, motion(k));
         }
+    }
+
+    /// [`Self::place_members`] for some members only, given as (member index, storage index):
+    /// the members with bonds, which are all that bond substeps read between full placements.
+    pub fn place_some_members(&self, bx: &PeriodicBox, p: &mut Particles, which: &[(usize, usize)]) {
+        let motion = self.motion_of_members();
+        for &(k, i) in which {
+            self.place_member(bx, p, i, motion(k));
+        }
+    }
+
+    /// Puts the member at storage index `i` where the body's motion `(s, v)` says.
+    fn place_member(&self, bx: &PeriodicBox, p: &mut Particles, i: usize, (s, v): (Vec3, Vec3)) {
+        let img = p.image[i];
+        let shift = bx.image_displacement(img);
+        for k in 0..3 {
+            p.pos[i][k] = self.com[k] + s[k] - shift[k];
+        }
+        p.vel[i] = v;
+        // Under Lees–Edwards shear the bead's image moves relative to the box.
+        p.vel[i][0] -= bx.image_velocity(img);
     }
 
     /// Each member's position relative to the centre of mass and its velocity V + ω × s

@@ -934,6 +934,16 @@ impl Simulation {
         for &i in &movers {
             moving[i] = true;
         }
+        // The members with bonds of each body, as (member index, storage index): the only ones
+        // whose forces and motion the substeps read; all are placed once at the end.
+        let bonded: Vec<Vec<(usize, usize)>> = sys
+            .bodies
+            .iter()
+            .map(|b| {
+                let with_bonds = |(k, &tag): (usize, &u32)| (sys.bonds.count_of(tag) > 0).then(|| (k, p.index_of(tag)));
+                b.members.iter().enumerate().filter_map(with_bonds).collect()
+            })
+            .collect();
         // The others: one drift over these substeps.
         let p = &mut sys.particles;
         let motion = Motion { inv_mass, dt, jump2, dg, half_lz };
@@ -961,8 +971,8 @@ impl Simulation {
                     return (Some(i), top);
                 }
             }
-            for b in &mut sys.bodies {
-                let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
+            for (b, list) in sys.bodies.iter_mut().zip(&bonded) {
+                let (f, t, _) = b.sum_member_forces(list.iter().map(|&(k, i)| (k, self.fast[i])));
                 b.kick_with(hd, f, t);
                 b.drift(delta);
             }
@@ -972,8 +982,8 @@ impl Simulation {
                 sys.bx.set_shear(strain, rate);
                 self.strain = strain;
             }
-            for b in &sys.bodies {
-                b.place_members(&sys.bx, &mut sys.particles);
+            for (b, list) in sys.bodies.iter().zip(&bonded) {
+                b.place_some_members(&sys.bx, &mut sys.particles, list);
             }
             self.compute_bonds();
             let sys = &mut self.system;
@@ -984,11 +994,15 @@ impl Simulation {
                     p.vel[i][c] += hd * self.fast[i][c] * im;
                 }
             }
-            for b in &mut sys.bodies {
-                let (f, t, _) = b.sum_forces(&sys.particles, &self.fast);
+            for (b, list) in sys.bodies.iter_mut().zip(&bonded) {
+                let (f, t, _) = b.sum_member_forces(list.iter().map(|&(k, i)| (k, self.fast[i])));
                 b.kick_with(hd, f, t);
-                b.place_members(&sys.bx, &mut sys.particles);
+                b.place_some_members(&sys.bx, &mut sys.particles, list);
             }
+        }
+        let sys = &mut self.system;
+        for b in &sys.bodies {
+            b.place_members(&sys.bx, &mut sys.particles);
         }
         if track {
             let at = self.nl.positions_at_build();
