@@ -111,7 +111,9 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             if !dir.join("checkpoint.json").exists() {
                 bail!("{} has no checkpoint.json to resume from", dir.display());
             }
-            let config = read_config(&dir.join("config.toml"))?;
+            let path = dir.join("config.toml");
+            let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+            let config = Config::from_stored_toml(&text).with_context(|| format!("in {}", path.display()))?;
             let config = match args.production {
                 // Rank 0 (or the one process) checks and rewrites the directory (an error there
                 // ends every rank); the others take the same lengthened configuration.

@@ -30,6 +30,40 @@ pub enum ConfigError {
 /// too wide.
 pub const MAX_OMEGA_STEP: f64 = 0.63;
 
+/// A key's value in a stored configuration written before the key existed.
+#[derive(Clone, Copy, Debug)]
+pub enum LegacyValue {
+    /// A string value.
+    Str(&'static str),
+    /// An integer value.
+    Int(i64),
+    /// A float value.
+    Float(f64),
+}
+
+impl LegacyValue {
+    fn to_value(self) -> toml::Value {
+        match self {
+            Self::Str(s) => toml::Value::String(s.into()),
+            Self::Int(i) => toml::Value::Integer(i),
+            Self::Float(x) => toml::Value::Float(x),
+        }
+    }
+}
+
+/// The keys added after the first versions, as (section, key, value), with the value that
+/// reproduces what the versions before them ran: velocity Verlet (`run.integrator`, whose
+/// default became `shardlow-midpoint` on 2026-12-16), no bond substeps (`run.bond_substeps`,
+/// default 8 since then), no settling of a fresh start (`run.settle`) and the paper's harmonic
+/// crosslink (`crosslinks.bond`). [`Config::from_stored_toml`] reads output directories with
+/// them, so that a run or sweep written before a key existed resumes as it ran.
+pub const LEGACY_KEYS: [(&str, &str, LegacyValue); 4] = [
+    ("run", "integrator", LegacyValue::Str("velocity-verlet")),
+    ("run", "bond_substeps", LegacyValue::Int(1)),
+    ("run", "settle", LegacyValue::Float(0.0)),
+    ("crosslinks", "bond", LegacyValue::Str("harmonic")),
+];
+
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> ConfigError {
     ConfigError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
 }
@@ -475,6 +509,47 @@ impl Config {
         let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
         c.validate()?;
         Ok(c)
+    }
+
+    /// Parses a configuration this tool wrote into an output directory (a run's `config.toml`,
+    /// a sweep's `base.toml`): as [`Self::from_toml`], but a key that did not exist yet when
+    /// the file was written takes the value of [`LEGACY_KEYS`], which is what that version ran,
+    /// rather than today's default (the integrator's default changed after the key was added).
+    pub fn from_stored_toml(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        for (section, key, value) in LEGACY_KEYS {
+            let entry = table.entry(section).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let Some(t) = entry.as_table_mut() {
+                t.entry(key).or_insert_with(|| value.to_value());
+            }
+        }
+        let c: Config =
+            toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The dotted keys whose values differ between `self` and `other`, in key order, each as
+    /// "key: A here, B there" (for errors that refuse a changed configuration).
+    pub fn differences(&self, other: &Config) -> Vec<String> {
+        let flat = |c: &Config| -> Vec<(String, String)> {
+            let v = toml::Value::try_from(c).expect("a configuration serialises");
+            let mut out = Vec::new();
+            for (section, table) in v.as_table().into_iter().flatten() {
+                for (key, value) in table.as_table().into_iter().flatten() {
+                    out.push((format!("{section}.{key}"), value.to_string()));
+                }
+            }
+            out
+        };
+        let theirs = flat(other);
+        flat(self)
+            .into_iter()
+            .filter_map(|(key, mine)| {
+                let other = theirs.iter().find(|(k, _)| *k == key).map_or("absent".into(), |(_, v)| v.clone());
+                (other != mine).then(|| format!("{key}: {mine} here, {other} there"))
+            })
+            .collect()
     }
 
     /// This configuration with the dotted `key` (e.g. `bacteria.sticky_fraction`) set to `value`,
@@ -934,6 +1009,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn stored_configs_keep_what_their_version_ran() {
+        let c = Config::preset("study").unwrap();
+        assert_eq!((c.run.integrator, c.run.bond_substeps), (Integrator::VelocityVerlet, 1));
+        // As a version before run.integrator, run.bond_substeps, run.settle and
+        // crosslinks.bond wrote it (and with a settle of 0, as those versions ran).
+        let legacy = ["integrator =", "bond_substeps =", "settle =", "bond ="];
+        let older: String = Config { run: Run { settle: 0.0, ..c.run.clone() }, ..c.clone() }
+            .documented_toml()
+            .lines()
+            .filter(|l| !legacy.iter().any(|k| l.starts_with(k)))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let stored = Config::from_stored_toml(&older).unwrap();
+        assert_eq!(stored, Config { run: Run { settle: 0.0, ..c.run.clone() }, ..c.clone() });
+        // Read as a user's file, the same text takes today's defaults.
+        let today = Config::from_toml(&older).unwrap();
+        let changed = today.differences(&stored);
+        assert_eq!(
+            changed,
+            [
+                "run.bond_substeps: 8 here, 1 there",
+                "run.integrator: \"shardlow-midpoint\" here, \"velocity-verlet\" there",
+                "run.settle: 1.0 here, 0.0 there"
+            ],
+        );
+        assert!(stored.differences(&stored).is_empty());
     }
 
     #[test]

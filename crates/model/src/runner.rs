@@ -408,7 +408,7 @@ pub fn prepare_slurm_run(
 ) -> Result<std::path::PathBuf> {
     let path = out.join("config.toml");
     if let Ok(text) = fs::read_to_string(&path)
-        && Config::from_toml(&text).ok().as_ref() != Some(config)
+        && Config::from_stored_toml(&text).ok().as_ref() != Some(config)
     {
         bail!("{} holds the run of another configuration; choose another --out", out.display());
     }

@@ -423,11 +423,26 @@ pub fn prepare(sweep: &Sweep, out: &Path) -> Result<Vec<(usize, usize)>> {
         // The base is compared as parameters, not text: a newer version documents new keys
         // (at defaults that leave the physics as it was) and may word its comments otherwise.
         // A longer production is allowed: the runs continue.
-        let old_base = fs::read_to_string(out.join("base.toml")).ok().and_then(|t| Config::from_toml(&t).ok());
+        // Keys its version did not write take the values it ran with (`Config::from_stored_toml`),
+        // so a default changed since then shows as a difference instead of slipping into the
+        // runs still to come.
+        let old_base = fs::read_to_string(out.join("base.toml")).ok().and_then(|t| Config::from_stored_toml(&t).ok());
         let Some(old_base) = old_base.filter(|b| old_spec == spec && lengthens(b, &sweep.base)) else {
+            // Name what differs in the base, production aside (a longer one is allowed).
+            let changed = fs::read_to_string(out.join("base.toml"))
+                .ok()
+                .and_then(|t| Config::from_stored_toml(&t).ok())
+                .map(|old| {
+                    let mut here = sweep.base.clone();
+                    here.run.production = old.run.production;
+                    here.differences(&old)
+                })
+                .filter(|keys| !keys.is_empty())
+                .map_or(String::new(), |keys| format!("; in the base, here against there: {}", keys.join(", ")));
             bail!(
-                "{} holds a different sweep (its sweep.toml or base.toml differ from this one; a rerun may \
-                 only lengthen run.production); choose another --out, or rerun with DIR's own sweep.toml",
+                "{} holds a different sweep (its sweep.toml or base.toml differ from this one{changed}; a rerun may \
+                 only lengthen run.production, and a key the base leaves out takes today's default); choose another \
+                 --out, set the keys in the base as the sweep ran them, or rerun with DIR's own sweep.toml",
                 out.display()
             );
         };

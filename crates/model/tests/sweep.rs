@@ -85,17 +85,51 @@ fn killed_sweep_reruns_to_the_same_results() {
     fs::write(&base_path, &bare).unwrap();
     sweep::prepare(&s, &whole).unwrap();
     let changed: String =
-        bare.lines().map(|l| if l.starts_with("dt = ") { "dt = 0.0123\n".into() } else { format!("{l}\n") }).collect();
+        bare.lines().map(|l| if l.starts_with("dt = ") { "dt = 0.005\n".into() } else { format!("{l}\n") }).collect();
     assert_ne!(changed, bare);
     fs::write(&base_path, changed).unwrap();
     let e = sweep::prepare(&s, &whole).unwrap_err().to_string();
-    assert!(e.contains("different sweep"), "{e}");
+    assert!(e.contains("different sweep") && e.contains("run.dt: 0.01 here, 0.005 there"), "{e}");
     fs::write(&base_path, documented).unwrap();
     // The directory is self-contained: its own sweep.toml describes the same sweep.
     let again = Sweep::from_file(&whole.join("sweep.toml")).unwrap();
     sweep::prepare(&again, &whole).unwrap();
     assert_eq!(sweep::collect(&again, &whole).unwrap(), 4);
-    for d in [whole, broken] {
+    // A base stored by a version before run.integrator and run.bond_substeps existed ran
+    // velocity Verlet without substeps: a base of today's defaults (the long step) is refused,
+    // naming both keys, instead of running the sweep's remaining runs otherwise.
+    let long_step: String = SPEC
+        .lines()
+        .filter(|l| {
+            ![
+                "\"run.integrator\"",
+                "\"run.dt\"",
+                "\"run.bond_substeps\"",
+                "\"run.skin\"",
+                "\"run.thermo_every\"",
+                "\"crosslinks.tau_g\"",
+            ]
+            .iter()
+            .any(|k| l.starts_with(k))
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let s = Sweep::from_toml(&long_step, Path::new(".")).unwrap();
+    let legacy = fresh("legacy");
+    sweep::prepare(&s, &legacy).unwrap();
+    let base_path = legacy.join("base.toml");
+    let documented = fs::read_to_string(&base_path).unwrap();
+    let older: String = documented
+        .lines()
+        .filter(|l| !l.starts_with("integrator =") && !l.starts_with("bond_substeps ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(older.lines().count() + 2, documented.lines().count());
+    fs::write(&base_path, older).unwrap();
+    let e = sweep::prepare(&s, &legacy).unwrap_err().to_string();
+    assert!(e.contains("run.integrator: \"shardlow-midpoint\" here, \"velocity-verlet\" there"), "{e}");
+    assert!(e.contains("run.bond_substeps: 8 here, 1 there"), "{e}");
+    for d in [whole, broken, legacy] {
         fs::remove_dir_all(d).unwrap();
     }
 }

@@ -26,7 +26,7 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     }
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let config_path = dir.join("config.toml");
-    let config = Config::from_toml(&fs::read_to_string(&config_path)?)
+    let config = Config::from_stored_toml(&fs::read_to_string(&config_path)?)
         .with_context(|| format!("in {}", config_path.display()))?;
     let mut notes = Vec::new();
 
