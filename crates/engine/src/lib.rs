@@ -25,6 +25,7 @@ pub mod snapshot;
 pub mod system;
 pub mod tensor;
 pub mod thermo;
+mod warm;
 
 pub use bonds::{Bond, BondType, Bonds, Wall};
 pub use dpd::DpdForce;

@@ -582,7 +582,10 @@ impl Simulation {
     /// Advances one step; with `measure` the step also records virials and energies.
     pub fn advance(&mut self, measure: bool) -> Result<(), EngineError> {
         let pool = self.pool.clone();
-        pool.install(|| self.advance_inner(measure))
+        pool.install(|| {
+            crate::warm::keep_workers_awake();
+            self.advance_inner(measure)
+        })
     }
 
     fn advance_inner(&mut self, measure: bool) -> Result<(), EngineError> {
