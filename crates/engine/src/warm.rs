@@ -49,3 +49,38 @@ pub(crate) fn keep_workers_awake() {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayon::prelude::*;
+
+    /// Regions with nested joins, each after the workers were asked to keep polling, on pools
+    /// of 2 to 4 threads (more than the cores here): every region completes, with the serial
+    /// result. A poller caught inside another job's wait would show as a hang.
+    #[test]
+    fn kept_workers_finish_every_region_with_the_serial_result() {
+        let region = |k: u64| {
+            let (a, b) = rayon::join(
+                || (0..20_000u64).into_par_iter().map(|i| i ^ k).sum::<u64>(),
+                || (0..5_000u64).into_par_iter().map(|i| i * k).sum::<u64>(),
+            );
+            a.wrapping_add(b)
+        };
+        let serial: Vec<u64> = (0..300)
+            .map(|k| (0..20_000u64).map(|i| i ^ k).sum::<u64>().wrapping_add((0..5_000u64).map(|i| i * k).sum()))
+            .collect();
+        for threads in [2, 3, 4] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let got: Vec<u64> = pool.install(|| {
+                (0..300)
+                    .map(|k| {
+                        keep_workers_awake();
+                        region(k)
+                    })
+                    .collect()
+            });
+            assert_eq!(got, serial, "{threads} threads");
+        }
+    }
+}
