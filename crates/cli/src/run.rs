@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use biofilm_engine::domain::{Comm, RankGrid};
-use biofilm_model::config::Config;
+use biofilm_model::config::{Config, ConfigError};
 use biofilm_model::dynamics::Decomposition;
 use biofilm_model::runner;
 use clap::Args;
@@ -88,9 +88,11 @@ pub fn config(args: &ConfigArgs) -> Result<()> {
     Ok(())
 }
 
-fn read_config(path: &PathBuf) -> Result<Config> {
+/// Reads the configuration at `path` with `parse`: `Config::from_toml` for a user's file,
+/// `Config::from_stored_toml` for one this tool wrote into a run directory.
+fn read_config(path: &PathBuf, parse: fn(&str) -> Result<Config, ConfigError>) -> Result<Config> {
     let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Config::from_toml(&text).with_context(|| format!("in {}", path.display()))
+    parse(&text).with_context(|| format!("in {}", path.display()))
 }
 
 /// Runs the model and writes the output directory: in this process, or cut over the MPI ranks
@@ -111,9 +113,7 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
             if !dir.join("checkpoint.json").exists() {
                 bail!("{} has no checkpoint.json to resume from", dir.display());
             }
-            let path = dir.join("config.toml");
-            let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            let config = Config::from_stored_toml(&text).with_context(|| format!("in {}", path.display()))?;
+            let config = read_config(&dir.join("config.toml"), Config::from_stored_toml)?;
             let config = match args.production {
                 // Rank 0 (or the one process) checks and rewrites the directory (an error there
                 // ends every rank); the others take the same lengthened configuration.
@@ -125,7 +125,7 @@ pub fn run(args: &RunArgs, comm: Option<&dyn Comm>) -> Result<()> {
         }
         None => {
             let config = match &args.config {
-                Some(path) => read_config(path)?,
+                Some(path) => read_config(path, Config::from_toml)?,
                 None => preset(&args.preset, args.box_length)?.0,
             };
             (config, args.out.clone(), false)

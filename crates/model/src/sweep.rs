@@ -426,12 +426,10 @@ pub fn prepare(sweep: &Sweep, out: &Path) -> Result<Vec<(usize, usize)>> {
         // Keys its version did not write take the values it ran with (`Config::from_stored_toml`),
         // so a default changed since then shows as a difference instead of slipping into the
         // runs still to come.
-        let old_base = fs::read_to_string(out.join("base.toml")).ok().and_then(|t| Config::from_stored_toml(&t).ok());
-        let Some(old_base) = old_base.filter(|b| old_spec == spec && lengthens(b, &sweep.base)) else {
+        let stored = fs::read_to_string(out.join("base.toml")).ok().and_then(|t| Config::from_stored_toml(&t).ok());
+        let Some(old_base) = stored.as_ref().filter(|b| old_spec == spec && lengthens(b, &sweep.base)) else {
             // Name what differs in the base, production aside (a longer one is allowed).
-            let changed = fs::read_to_string(out.join("base.toml"))
-                .ok()
-                .and_then(|t| Config::from_stored_toml(&t).ok())
+            let changed = stored
                 .map(|old| {
                     let mut here = sweep.base.clone();
                     here.run.production = old.run.production;
