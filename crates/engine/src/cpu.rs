@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 pub enum Simd {
     /// Plain Rust, whatever the compiler makes of it for the baseline target.
     Portable,
-    /// AVX2 (256-bit integer lanes for the pair noise).
+    /// AVX2 (4 f64 lanes: gathers, and permutations from a table where AVX-512 compresses).
     Avx2,
     /// AVX-512 F, VL and DQ with BMI2 and POPCNT (masked gathers, compresses, 8 f64 lanes).
     Avx512,

@@ -14,6 +14,8 @@
 //! velocity jump; the LAMMPS and HOOMD convention), so the dissipative force sees the flow.
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 
 use crate::cpu::{Simd, simd};
@@ -267,41 +269,31 @@ impl DpdForce {
                 }
             }));
         }
-        let avx2 = level >= Simd::Avx2;
-        let tallies = nl.phased(|slab| match (measure, avx2, shear) {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            (true, true, false) => unsafe { self.slab_kernel_avx2::<true, false>(nl, slab, inp, &shared, thermo) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            (false, true, false) => unsafe { self.slab_kernel_avx2::<false, false>(nl, slab, inp, &shared, thermo) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            (true, true, true) => unsafe { self.slab_kernel_avx2::<true, true>(nl, slab, inp, &shared, thermo) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            (false, true, true) => unsafe { self.slab_kernel_avx2::<false, true>(nl, slab, inp, &shared, thermo) },
-            (true, _, false) => self.slab_kernel::<true, false, false>(nl, slab, inp, &shared, thermo),
-            (false, _, false) => self.slab_kernel::<false, false, false>(nl, slab, inp, &shared, thermo),
-            (true, _, true) => self.slab_kernel::<true, false, true>(nl, slab, inp, &shared, thermo),
-            (false, _, true) => self.slab_kernel::<false, false, true>(nl, slab, inp, &shared, thermo),
+        #[cfg(target_arch = "x86_64")]
+        if level == Simd::Avx2 && n < i32::MAX as usize / 3 {
+            let kinds: Vec<u32> = inp.kind.iter().map(|&k| u32::from(k)).collect();
+            return tally(nl.phased(|slab| {
+                // SAFETY: the CPU has AVX2 (detected), the facts above are checked, and
+                // 3 N < 2³¹.
+                unsafe {
+                    match (measure, shear) {
+                        (true, false) => avx2::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared, thermo),
+                        (false, false) => {
+                            avx2::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+                        }
+                        (true, true) => avx2::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared, thermo),
+                        (false, true) => avx2::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared, thermo),
+                    }
+                }
+            }));
+        }
+        let tallies = nl.phased(|slab| match (measure, shear) {
+            (true, false) => self.slab_kernel::<true, false>(nl, slab, inp, &shared, thermo),
+            (false, false) => self.slab_kernel::<false, false>(nl, slab, inp, &shared, thermo),
+            (true, true) => self.slab_kernel::<true, true>(nl, slab, inp, &shared, thermo),
+            (false, true) => self.slab_kernel::<false, true>(nl, slab, inp, &shared, thermo),
         });
         tally(tallies)
-    }
-
-    /// The kernel compiled for AVX2. Floating-point results are identical to the baseline
-    /// build (no fused multiply-add is formed), only the integer noise runs wider.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn slab_kernel_avx2<const MEASURE: bool, const SHEAR: bool>(
-        &self,
-        nl: &NeighbourList,
-        slab: &Slab,
-        inp: &PairInputs,
-        shared: &SharedForces,
-        thermo: bool,
-    ) -> PairTally {
-        self.slab_kernel::<MEASURE, true, SHEAR>(nl, slab, inp, shared, thermo)
     }
 
     /// Forces of one slab's pairs in batches of consecutive particles i holding at least
@@ -312,7 +304,7 @@ impl DpdForce {
     /// Every sum runs in the order of the list, so batching does not change a bit. Without
     /// `thermo` (every γ zero) only the conservative force is evaluated.
     #[inline(always)]
-    fn slab_kernel<const MEASURE: bool, const AVX2: bool, const SHEAR: bool>(
+    fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
         &self,
         nl: &NeighbourList,
         slab: &Slab,
@@ -424,13 +416,6 @@ impl DpdForce {
                 let lo: &[u32; LANES] = sc.lo[c..c + LANES].try_into().expect("lane chunk");
                 let hi: &[u32; LANES] = sc.hi[c..c + LANES].try_into().expect("lane chunk");
                 let out: &mut [f64; LANES] = (&mut sc.theta[c..c + LANES]).try_into().expect("lane chunk");
-                #[cfg(target_arch = "x86_64")]
-                if AVX2 {
-                    // SAFETY: AVX2 is only requested by the AVX2 entry point, which the
-                    // dispatcher calls after detecting the feature.
-                    unsafe { crate::noise::pair_noise_lanes_avx2(inp.seed, inp.step, lo, hi, out) };
-                    continue;
-                }
                 pair_noise_lanes(inp.seed, inp.step, lo, hi, out);
             }
             if !thermo {

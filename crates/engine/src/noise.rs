@@ -126,8 +126,8 @@ mod lane_tests {
     }
 }
 
-/// [`pair_noise_lanes`] written with AVX2 intrinsics: each Philox round is two 32 × 32 → 64-bit
-/// multiplies per four lanes. Bit-identical to the portable version (a test checks it).
+/// [`pair_noise_lanes`] written with AVX2 intrinsics, four lanes at a time
+/// ([`pair_noise_x4`]). Bit-identical to the portable version (a test checks it).
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -141,6 +141,33 @@ pub unsafe fn pair_noise_lanes_avx2(
     out: &mut [f64; LANES],
 ) {
     use std::arch::x86_64::*;
+    for half in 0..LANES / 4 {
+        // SAFETY: all three arrays hold LANES = 8 words; the loads and the store touch words
+        // 4·half .. 4·half + 3.
+        unsafe {
+            let lo = _mm_loadu_si128(lo.as_ptr().add(4 * half).cast());
+            let hi = _mm_loadu_si128(hi.as_ptr().add(4 * half).cast());
+            _mm256_storeu_pd(out.as_mut_ptr().add(4 * half), pair_noise_x4(seed, step, lo, hi));
+        }
+    }
+}
+
+/// [`pair_noise`] of four pairs in AVX2 lanes, the pairs' tags `lo < hi` in 32-bit lanes: each
+/// Philox round is two 32 × 32 → 64-bit multiplies. Bit-identical to [`pair_noise`] (a test
+/// checks it).
+///
+/// # Safety
+/// Called from code not compiled for AVX2, the CPU must support it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub fn pair_noise_x4(
+    seed: u64,
+    step: u64,
+    lo: std::arch::x86_64::__m128i,
+    hi: std::arch::x86_64::__m128i,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
     const M0: i64 = 0xD251_1F53;
     const M1: i64 = 0xCD9E_8D57;
     const W0: u32 = 0x9E37_79B9;
@@ -149,43 +176,28 @@ pub unsafe fn pair_noise_lanes_avx2(
     let low = _mm256_set1_epi64x(0xFFFF_FFFF);
     let magic = _mm256_set1_epi64x(0x4330_0000_0000_0000);
     let two52 = _mm256_set1_pd(4_503_599_627_370_496.0);
-    for half in 0..LANES / 4 {
-        // SAFETY: both arrays hold LANES = 8 words; the loads read words 4·half .. 4·half + 3.
-        let (mut x0, mut x1) = unsafe {
-            (
-                _mm256_cvtepu32_epi64(_mm_loadu_si128(lo.as_ptr().add(4 * half) as *const __m128i)),
-                _mm256_cvtepu32_epi64(_mm_loadu_si128(hi.as_ptr().add(4 * half) as *const __m128i)),
-            )
-        };
-        let mut x2 = _mm256_set1_epi64x(step as u32 as i64);
-        let mut x3 = _mm256_set1_epi64x((step >> 32) as u32 as i64);
-        let mut key = [seed as u32, (seed >> 32) as u32];
-        for round in 0..10 {
-            if round > 0 {
-                key[0] = key[0].wrapping_add(W0);
-                key[1] = key[1].wrapping_add(W1);
-            }
-            let p0 = _mm256_mul_epu32(x0, m0);
-            let p1 = _mm256_mul_epu32(x2, m1);
-            let n0 =
-                _mm256_xor_si256(_mm256_xor_si256(_mm256_srli_epi64(p1, 32), x1), _mm256_set1_epi64x(key[0] as i64));
-            let n2 =
-                _mm256_xor_si256(_mm256_xor_si256(_mm256_srli_epi64(p0, 32), x3), _mm256_set1_epi64x(key[1] as i64));
-            x1 = _mm256_and_si256(p1, low);
-            x3 = _mm256_and_si256(p0, low);
-            x0 = n0;
-            x2 = n2;
+    let (mut x0, mut x1) = (_mm256_cvtepu32_epi64(lo), _mm256_cvtepu32_epi64(hi));
+    let mut x2 = _mm256_set1_epi64x(step as u32 as i64);
+    let mut x3 = _mm256_set1_epi64x((step >> 32) as u32 as i64);
+    let mut key = [seed as u32, (seed >> 32) as u32];
+    for round in 0..10 {
+        if round > 0 {
+            key[0] = key[0].wrapping_add(W0);
+            key[1] = key[1].wrapping_add(W1);
         }
-        // w as f64, exactly: put w in the mantissa of 2^52 and subtract 2^52.
-        let w = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(x0, magic)), two52);
-        let u = _mm256_mul_pd(_mm256_add_pd(w, _mm256_set1_pd(0.5)), _mm256_set1_pd(1.0 / 4_294_967_296.0));
-        let v = _mm256_mul_pd(
-            _mm256_set1_pd(SQRT3),
-            _mm256_sub_pd(_mm256_mul_pd(_mm256_set1_pd(2.0), u), _mm256_set1_pd(1.0)),
-        );
-        // SAFETY: `out` holds 8 f64; this writes 4·half .. 4·half + 3.
-        unsafe { _mm256_storeu_pd(out.as_mut_ptr().add(4 * half), v) };
+        let p0 = _mm256_mul_epu32(x0, m0);
+        let p1 = _mm256_mul_epu32(x2, m1);
+        let n0 = _mm256_xor_si256(_mm256_xor_si256(_mm256_srli_epi64(p1, 32), x1), _mm256_set1_epi64x(key[0] as i64));
+        let n2 = _mm256_xor_si256(_mm256_xor_si256(_mm256_srli_epi64(p0, 32), x3), _mm256_set1_epi64x(key[1] as i64));
+        x1 = _mm256_and_si256(p1, low);
+        x3 = _mm256_and_si256(p0, low);
+        x0 = n0;
+        x2 = n2;
     }
+    // w as f64, exactly: put w in the mantissa of 2^52 and subtract 2^52.
+    let w = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(x0, magic)), two52);
+    let u = _mm256_mul_pd(_mm256_add_pd(w, _mm256_set1_pd(0.5)), _mm256_set1_pd(1.0 / 4_294_967_296.0));
+    _mm256_mul_pd(_mm256_set1_pd(SQRT3), _mm256_sub_pd(_mm256_mul_pd(_mm256_set1_pd(2.0), u), _mm256_set1_pd(1.0)))
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]

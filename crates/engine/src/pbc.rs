@@ -173,6 +173,32 @@ impl PeriodicBox {
         ([dx, dy, dz], nz)
     }
 
+    /// [`Self::minimum_image_with_count`] of four separations at once, in AVX lanes: the same
+    /// operations in the same order, so the same bits.
+    ///
+    /// # Safety
+    /// Called from code not compiled for AVX, the CPU must support it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub fn minimum_image_with_count_x4(
+        &self,
+        d: [std::arch::x86_64::__m256d; 3],
+    ) -> ([std::arch::x86_64::__m256d; 3], std::arch::x86_64::__m256d) {
+        use std::arch::x86_64::*;
+        let round = _mm256_set1_pd(6_755_399_441_055_744.0);
+        let round = |x| _mm256_sub_pd(_mm256_add_pd(x, round), round);
+        let [mut dx, mut dy, mut dz] = d;
+        let nz = round(_mm256_mul_pd(dz, _mm256_set1_pd(self.inverse[2])));
+        dz = _mm256_sub_pd(dz, _mm256_mul_pd(nz, _mm256_set1_pd(self.lengths[2])));
+        dx = _mm256_sub_pd(dx, _mm256_mul_pd(nz, _mm256_set1_pd(self.offset)));
+        let nx = round(_mm256_mul_pd(dx, _mm256_set1_pd(self.inverse[0])));
+        dx = _mm256_sub_pd(dx, _mm256_mul_pd(nx, _mm256_set1_pd(self.lengths[0])));
+        let ny = round(_mm256_mul_pd(dy, _mm256_set1_pd(self.inverse[1])));
+        dy = _mm256_sub_pd(dy, _mm256_mul_pd(ny, _mm256_set1_pd(self.lengths[1])));
+        ([dx, dy, dz], nz)
+    }
+
     /// The shortest periodic image of the separation `d = r_i − r_j`; see
     /// [`Self::minimum_image_with_count`].
     #[inline(always)]

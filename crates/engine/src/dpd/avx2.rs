@@ -1,0 +1,290 @@
+//! The DPD pair kernel in AVX2 lanes: four candidates or pairs per instruction.
+//!
+//! The batches and passes of the AVX-512 kernel at half its width, for CPUs without AVX-512
+//! (AMD before Zen 4, Intel client cores): (1) masked gathers of the partners' positions, the
+//! minimum image in lanes and the pairs within the cutoff packed to the front of the vector by
+//! a permutation looked up from the lane mask (AVX2 has no compress), (2) one pass that gathers
+//! velocities, types and tags, draws the noise ([`pair_noise_x4`]) and evaluates the force
+//! vectors, and (3) the portable kernel's [`scatter`] in list order. Every floating-point
+//! operation is the portable one, in the same order and without fused multiply-adds, so the
+//! forces are the same to the last bit (a test checks it).
+
+use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
+use crate::neighbour::{NeighbourList, Slab};
+use crate::noise::{LANES, pair_noise_x4};
+use std::arch::x86_64::*;
+
+/// Lanes per vector.
+const W: usize = 4;
+
+/// For each mask of four lanes, the lanes that are set, in order, then zeros: the permutation
+/// that packs the kept 32-bit lanes to the front.
+const PACK_32: [[u32; W]; 16] = {
+    let mut table = [[0; W]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let (mut kept, mut lane) = (0, 0);
+        while lane < W {
+            if mask >> lane & 1 == 1 {
+                table[mask][kept] = lane as u32;
+                kept += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+/// [`PACK_32`] for four 64-bit lanes, as the eight 32-bit halves that move with them.
+const PACK_64: [[u32; 2 * W]; 16] = {
+    let mut table = [[0; 2 * W]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let mut k = 0;
+        while k < W {
+            table[mask][2 * k] = 2 * PACK_32[mask][k];
+            table[mask][2 * k + 1] = 2 * PACK_32[mask][k] + 1;
+            k += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+/// Per-slab work arrays: one entry per pair within the cutoff of the current batch (plus a
+/// vector's worth of slack, since every store writes whole vectors).
+struct Scratch {
+    j: Vec<u32>,
+    tag_i: Vec<u32>,
+    row_i: Vec<u32>,
+    vi: [Vec<f64>; 3],
+    ux: Vec<f64>,
+    d: [Vec<f64>; 3],
+    r2: Vec<f64>,
+    f: [Vec<f64>; 3],
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self {
+            j: vec![0; n],
+            tag_i: vec![0; n],
+            row_i: vec![0; n],
+            vi: [z(), z(), z()],
+            ux: z(),
+            d: [z(), z(), z()],
+            r2: z(),
+            f: [z(), z(), z()],
+        }
+    }
+}
+
+/// The first `count` of four lanes (`count` ≤ 4), as 32-bit and as 64-bit masks.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn first_lanes(count: usize) -> (__m128i, __m256d) {
+    let m32 = _mm_cmpgt_epi32(_mm_set1_epi32(count as i32), _mm_setr_epi32(0, 1, 2, 3));
+    (m32, _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32)))
+}
+
+/// The forces of one slab's pairs (see [`DpdForce::compute`]); `kinds` are the particle types
+/// widened to 32 bits (for gathers). Without `thermo` (every γ zero) only the conservative force
+/// is evaluated: no velocity, tag or noise is read.
+///
+/// # Safety
+/// The CPU must support AVX2. `compute` must have checked what the portable kernel relies on
+/// (lengths, neighbour and type indices in range), and 3 N < 2³¹.
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
+    dpd: &DpdForce,
+    nl: &NeighbourList,
+    slab: &Slab,
+    inp: &PairInputs,
+    kinds: &[u32],
+    shared: &SharedForces,
+    thermo: bool,
+) -> PairTally {
+    let rc = dpd.cutoff;
+    let inv_rc = _mm256_set1_pd(1.0 / rc);
+    let rc2 = _mm256_set1_pd(rc * rc);
+    let inv_sqrt_dt = _mm256_set1_pd(1.0 / inp.dt.sqrt());
+    let half = _mm256_set1_pd(0.5);
+    let rc_v = _mm256_set1_pd(rc);
+    let one = _mm256_set1_pd(1.0);
+    let zero = _mm256_setzero_pd();
+    let zi = _mm_setzero_si128();
+    let u_shear = _mm256_set1_pd(inp.bx.shear_velocity());
+    let nt = dpd.n_types as u32;
+    let order = &nl.cell_order()[slab.members.clone()];
+    let mut lanes_tally = LaneTally::default();
+    let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
+    // A batch stops growing once it holds BATCH pairs; its last particle may add up to
+    // max_nbrs, and every store writes W lanes.
+    let mut sc = Scratch::new(BATCH + max_nbrs + W);
+    let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
+    let (pos, vel) = (inp.pos.as_ptr().cast::<f64>(), inp.vel.as_ptr().cast::<f64>());
+    let tag = inp.tag.as_ptr().cast::<i32>();
+    let (a_tab, g_tab, s_tab) = (dpd.a.as_ptr(), dpd.gamma.as_ptr(), dpd.sigma.as_ptr());
+    let mut next = 0;
+    while next < order.len() {
+        // Pass 1: the pairs within the cutoff, particle after particle, W candidates at a time.
+        segments.clear();
+        let mut m = 0;
+        while next < order.len() && m < BATCH {
+            let k = next;
+            next += 1;
+            let i = order[k] as usize;
+            let (pi, vi) = (inp.pos[i], inp.vel[i]);
+            let p = [_mm256_set1_pd(pi[0]), _mm256_set1_pd(pi[1]), _mm256_set1_pd(pi[2])];
+            let v = [_mm256_set1_pd(vi[0]), _mm256_set1_pd(vi[1]), _mm256_set1_pd(vi[2])];
+            let tag_i = _mm_set1_epi32(inp.tag[i] as i32);
+            let row_i = _mm_set1_epi32((inp.kind[i] as u32 * nt) as i32);
+            let nbrs = &slab.neighbours[slab.offsets[k] as usize..slab.offsets[k + 1] as usize];
+            let plain = slab.plain[k];
+            let start = m;
+            for c in (0..nbrs.len()).step_by(W) {
+                let (lanes32, lanes64) = first_lanes((nbrs.len() - c).min(W));
+                // SAFETY: the masked load reads neighbours c.. below nbrs.len(); the gathers
+                // read (masked) positions of neighbours, below N; the stores write W lanes
+                // from m < BATCH + (neighbours of i so far), within the scratch; the tables
+                // are indexed by 4-bit masks.
+                unsafe {
+                    let jv = _mm_maskload_epi32(nbrs.as_ptr().add(c).cast(), lanes32);
+                    let j3 = _mm_add_epi32(_mm_add_epi32(jv, jv), jv);
+                    let pj = [
+                        _mm256_mask_i32gather_pd::<8>(zero, pos, j3, lanes64),
+                        _mm256_mask_i32gather_pd::<8>(zero, pos.add(1), j3, lanes64),
+                        _mm256_mask_i32gather_pd::<8>(zero, pos.add(2), j3, lanes64),
+                    ];
+                    let mut d = [_mm256_sub_pd(p[0], pj[0]), _mm256_sub_pd(p[1], pj[1]), _mm256_sub_pd(p[2], pj[2])];
+                    let mut nz = zero;
+                    if !plain {
+                        (d, nz) = inp.bx.minimum_image_with_count_x4(d);
+                    }
+                    let r2 = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+                        _mm256_mul_pd(d[2], d[2]),
+                    );
+                    let keep = _mm256_and_pd(
+                        _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, rc2), _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero)),
+                        lanes64,
+                    );
+                    let bits = _mm256_movemask_pd(keep) as usize;
+                    let pack64 = _mm256_loadu_si256(PACK_64[bits].as_ptr().cast());
+                    let pack = |x: __m256d| _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(x), pack64));
+                    let pack32 = _mm_loadu_si128(PACK_32[bits].as_ptr().cast());
+                    let jp = _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(jv), pack32));
+                    _mm_storeu_si128(sc.j.as_mut_ptr().add(m).cast(), jp);
+                    for a in 0..3 {
+                        _mm256_storeu_pd(sc.d[a].as_mut_ptr().add(m), pack(d[a]));
+                        _mm256_storeu_pd(sc.vi[a].as_mut_ptr().add(m), v[a]);
+                    }
+                    _mm256_storeu_pd(sc.r2.as_mut_ptr().add(m), pack(r2));
+                    if SHEAR {
+                        _mm256_storeu_pd(sc.ux.as_mut_ptr().add(m), pack(_mm256_mul_pd(nz, u_shear)));
+                    }
+                    _mm_storeu_si128(sc.tag_i.as_mut_ptr().add(m).cast(), tag_i);
+                    _mm_storeu_si128(sc.row_i.as_mut_ptr().add(m).cast(), row_i);
+                    m += bits.count_ones() as usize;
+                }
+            }
+            if m > start {
+                segments.push((i, m));
+            }
+        }
+        if m == 0 {
+            continue;
+        }
+        if let Some(cache) = inp.record {
+            let d = [&sc.d[0][..m], &sc.d[1][..m], &sc.d[2][..m]];
+            cache.record(nl, slab, &segments, &sc.j[..m], d, &sc.r2[..m], SHEAR.then(|| &sc.ux[..m]));
+        }
+        // Pass 2: relative velocities, coefficients, noise and force vectors, W pairs at a time.
+        for n in (0..m).step_by(W) {
+            let (lanes32, lanes64) = first_lanes((m - n).min(W));
+            // SAFETY: every load reads W lanes from n < m within the scratch; the gathers read
+            // (masked) velocities, types and tags of partners (below N) and type-pair
+            // coefficients (row_i + kind_j < n_types²); the stores write W lanes from n; the
+            // tally's lanes n % LANES .. + W lie within its LANES (a multiple of W).
+            unsafe {
+                let jv = _mm_loadu_si128(sc.j.as_ptr().add(n).cast());
+                let kind_j = _mm_mask_i32gather_epi32::<4>(zi, kinds.as_ptr().cast(), jv, lanes32);
+                let t = _mm_add_epi32(_mm_loadu_si128(sc.row_i.as_ptr().add(n).cast()), kind_j);
+                let a = _mm256_mask_i32gather_pd::<8>(zero, a_tab, t, lanes64);
+                let d = [
+                    _mm256_loadu_pd(sc.d[0].as_ptr().add(n)),
+                    _mm256_loadu_pd(sc.d[1].as_ptr().add(n)),
+                    _mm256_loadu_pd(sc.d[2].as_ptr().add(n)),
+                ];
+                let r2 = _mm256_loadu_pd(sc.r2.as_ptr().add(n));
+                let r = _mm256_sqrt_pd(r2);
+                let inv_r = _mm256_div_pd(one, r);
+                let w = _mm256_sub_pd(one, _mm256_mul_pd(r, inv_rc));
+                let fc = _mm256_mul_pd(_mm256_mul_pd(a, w), inv_r);
+                let (fd, fr) = if thermo {
+                    let j3 = _mm_add_epi32(_mm_add_epi32(jv, jv), jv);
+                    let vj = [
+                        _mm256_mask_i32gather_pd::<8>(zero, vel, j3, lanes64),
+                        _mm256_mask_i32gather_pd::<8>(zero, vel.add(1), j3, lanes64),
+                        _mm256_mask_i32gather_pd::<8>(zero, vel.add(2), j3, lanes64),
+                    ];
+                    let vjx = if SHEAR { _mm256_add_pd(vj[0], _mm256_loadu_pd(sc.ux.as_ptr().add(n))) } else { vj[0] };
+                    let vi = [
+                        _mm256_loadu_pd(sc.vi[0].as_ptr().add(n)),
+                        _mm256_loadu_pd(sc.vi[1].as_ptr().add(n)),
+                        _mm256_loadu_pd(sc.vi[2].as_ptr().add(n)),
+                    ];
+                    let ev = _mm256_add_pd(
+                        _mm256_add_pd(
+                            _mm256_mul_pd(d[0], _mm256_sub_pd(vi[0], vjx)),
+                            _mm256_mul_pd(d[1], _mm256_sub_pd(vi[1], vj[1])),
+                        ),
+                        _mm256_mul_pd(d[2], _mm256_sub_pd(vi[2], vj[2])),
+                    );
+                    let g = _mm256_mask_i32gather_pd::<8>(zero, g_tab, t, lanes64);
+                    let s = _mm256_mask_i32gather_pd::<8>(zero, s_tab, t, lanes64);
+                    let tag_j = _mm_mask_i32gather_epi32::<4>(zi, tag, jv, lanes32);
+                    let tag_i = _mm_loadu_si128(sc.tag_i.as_ptr().add(n).cast());
+                    let theta =
+                        pair_noise_x4(inp.seed, inp.step, _mm_min_epu32(tag_i, tag_j), _mm_max_epu32(tag_i, tag_j));
+                    let neg_g = _mm256_xor_pd(g, _mm256_set1_pd(-0.0));
+                    let fd = _mm256_mul_pd(
+                        _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(neg_g, w), w), ev), inv_r),
+                        inv_r,
+                    );
+                    let fr =
+                        _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(s, w), theta), inv_sqrt_dt), inv_r);
+                    (fd, fr)
+                } else {
+                    (zero, zero)
+                };
+                let sum = _mm256_add_pd(_mm256_add_pd(fc, fd), fr);
+                for c in 0..3 {
+                    _mm256_storeu_pd(sc.f[c].as_mut_ptr().add(n), _mm256_mul_pd(sum, d[c]));
+                }
+                if MEASURE {
+                    // Lane l of the tally takes the pairs n ≡ l (mod LANES), as the portable
+                    // kernel's; a lane past the batch's pairs is left as it was.
+                    let lane = n % LANES;
+                    let add = |acc: *mut f64, term: __m256d| {
+                        let old = _mm256_loadu_pd(acc);
+                        _mm256_storeu_pd(acc, _mm256_blendv_pd(old, _mm256_add_pd(old, term), lanes64));
+                    };
+                    let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, a), rc_v), w), w);
+                    add(lanes_tally.energy.as_mut_ptr().add(lane), e);
+                    for (v, s) in lanes_tally.virial.iter_mut().zip([fc, fd, fr]) {
+                        let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+                        for (acc, (p, q)) in v.iter_mut().zip(pairs) {
+                            add(acc.as_mut_ptr().add(lane), _mm256_mul_pd(_mm256_mul_pd(s, d[p]), d[q]));
+                        }
+                    }
+                }
+            }
+        }
+        // Pass 3: accumulation on each i and scatter to its partners, in list order.
+        scatter(&segments, &sc.j[..m], [&sc.f[0][..m], &sc.f[1][..m], &sc.f[2][..m]], shared);
+    }
+    lanes_tally.total()
+}
