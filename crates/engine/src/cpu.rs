@@ -17,7 +17,8 @@ use std::sync::OnceLock;
 pub enum Simd {
     /// Plain Rust, whatever the compiler makes of it for the baseline target.
     Portable,
-    /// AVX2 (4 f64 lanes: gathers, and permutations from a table where AVX-512 compresses).
+    /// AVX2 and POPCNT (4 f64 lanes: gathers, and permutations from a table where AVX-512
+    /// compresses).
     Avx2,
     /// AVX-512 F, VL and DQ with BMI2 and POPCNT (masked gathers, compresses, 8 f64 lanes).
     Avx512,
@@ -72,7 +73,7 @@ pub enum Choice {
 pub struct Kernels {
     /// The DPD pair kernel's path.
     pub pair: Simd,
-    /// The neighbour-list build's path (AVX-512 or portable; AVX2 builds as portable).
+    /// The neighbour-list build's path.
     pub neighbour: Simd,
     /// How they were chosen.
     pub choice: Choice,
@@ -92,7 +93,7 @@ pub(crate) fn detected() -> Simd {
         && std::is_x86_feature_detected!("popcnt")
     {
         Simd::Avx512
-    } else if std::is_x86_feature_detected!("avx2") {
+    } else if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("popcnt") {
         Simd::Avx2
     } else {
         Simd::Portable

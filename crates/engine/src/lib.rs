@@ -15,6 +15,8 @@ pub mod error;
 pub mod gsd;
 pub mod neighbour;
 pub mod noise;
+#[cfg(target_arch = "x86_64")]
+mod pack;
 pub mod particles;
 pub mod pbc;
 pub mod rigid;

@@ -124,6 +124,66 @@ unsafe fn push_within_avx512(
     unsafe { out.set_len(base + m) };
 }
 
+/// [`push_within`] four candidates at a time with AVX2, packing the accepted ones with a
+/// permutation looked up from the lane mask ([`crate::pack`]) and storing the whole vector: the
+/// same comparisons on the same numbers (no fused multiply-add), so the same list.
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+#[inline]
+unsafe fn push_within_avx2(
+    out: &mut Vec<u32>,
+    q: [f64; 3],
+    xs: &[f64],
+    ys: &[f64],
+    zs: &[f64],
+    k0: usize,
+    range2: f64,
+) {
+    use crate::pack::{PACK_32, W};
+    use std::arch::x86_64::*;
+    let n = xs.len();
+    let (ys, zs) = (&ys[..n], &zs[..n]);
+    // Every store writes W entries from base + m ≤ base + n.
+    out.reserve(n + W);
+    let base = out.len();
+    let dst = out.as_mut_ptr().wrapping_add(base);
+    let mut m = 0;
+    let (qx, qy, qz, r2) = (_mm256_set1_pd(q[0]), _mm256_set1_pd(q[1]), _mm256_set1_pd(q[2]), _mm256_set1_pd(range2));
+    let mut idx = _mm_add_epi32(_mm_set1_epi32(k0 as i32), _mm_setr_epi32(0, 1, 2, 3));
+    // Four vectors unconditionally when they hold the row (most rows): a loop exit that
+    // depends on the row's length is mispredicted often.
+    let rounds = if n <= 4 * W { 4 } else { n.div_ceil(W) };
+    let mut c = 0;
+    for _ in 0..rounds {
+        let rest = n.saturating_sub(c).min(W) as i32;
+        let lanes = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpgt_epi32(
+            _mm_set1_epi32(rest),
+            _mm_setr_epi32(0, 1, 2, 3),
+        )));
+        // SAFETY: the masked loads touch only elements c..c + 4 that lie below n (none when
+        // c ≥ n); the store writes 4 entries from base + m with m ≤ n, within the n + 4
+        // reserved above; the table is indexed by a 4-bit mask.
+        unsafe {
+            let load = |v: &[f64]| _mm256_maskload_pd(v.as_ptr().wrapping_add(c), _mm256_castpd_si256(lanes));
+            let dx = _mm256_sub_pd(qx, load(xs));
+            let dy = _mm256_sub_pd(qy, load(ys));
+            let dz = _mm256_sub_pd(qz, load(zs));
+            let d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+            let keep = _mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, r2), lanes)) as usize;
+            let pack = _mm_loadu_si128(PACK_32[keep].as_ptr().cast());
+            _mm_storeu_si128(dst.add(m).cast(), _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(idx), pack)));
+            m += keep.count_ones() as usize;
+        }
+        idx = _mm_add_epi32(idx, _mm_set1_epi32(W as i32));
+        c += W;
+    }
+    // SAFETY: the first base + m entries are initialised (the old ones and the packed).
+    unsafe { out.set_len(base + m) };
+}
+
 /// The binned particles, scanned row by row for the partners of one particle.
 struct RowScan<'a> {
     cell_start: &'a [u32],
@@ -135,15 +195,7 @@ impl RowScan<'_> {
     /// Appends the particles of cells `c0..=c1` of the row whose first cell is `row` (from
     /// cell-order position `from` on) that lie within the range of `q`.
     #[inline(always)]
-    fn cells<const AVX512: bool>(
-        &self,
-        out: &mut Vec<u32>,
-        row: usize,
-        from: usize,
-        c0: isize,
-        c1: isize,
-        q: [f64; 3],
-    ) {
+    fn cells<const SIMD: u8>(&self, out: &mut Vec<u32>, row: usize, from: usize, c0: isize, c1: isize, q: [f64; 3]) {
         if c1 < c0 {
             return;
         }
@@ -153,16 +205,26 @@ impl RowScan<'_> {
             let b = self.binned;
             let (xs, ys, zs) = (&b[0][k0..k1], &b[1][k0..k1], &b[2][k0..k1]);
             #[cfg(target_arch = "x86_64")]
-            if AVX512 {
-                // SAFETY: AVX512 is set only by callers compiled for AVX-512F, VL, BMI2 and
-                // POPCNT, which run where the CPU has them.
-                unsafe { push_within_avx512(out, q, xs, ys, zs, k0, self.range2) };
-                return;
+            match SIMD {
+                // SAFETY: SIMD is AVX512 only in callers compiled for AVX-512F, VL, BMI2 and
+                // POPCNT, and AVX2 only in callers compiled for AVX2 and POPCNT, which run
+                // where the CPU has them.
+                AVX512 => unsafe { push_within_avx512(out, q, xs, ys, zs, k0, self.range2) },
+                AVX2 => unsafe { push_within_avx2(out, q, xs, ys, zs, k0, self.range2) },
+                _ => push_within(out, q, xs, ys, zs, k0, self.range2),
             }
+            #[cfg(not(target_arch = "x86_64"))]
             push_within(out, q, xs, ys, zs, k0, self.range2);
         }
     }
 }
+
+/// The row scan's paths, as [`RowScan::cells`]'s const parameter.
+const PORTABLE: u8 = 0;
+/// See [`PORTABLE`].
+const AVX2: u8 = 1;
+/// See [`PORTABLE`].
+const AVX512: u8 = 2;
 
 /// Raw pointer to the cell order, written in parallel at distinct slots.
 struct SharedSlots(*mut u32);
@@ -237,7 +299,17 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,bmi2,popcnt")]
     unsafe fn fill_avx512(&self, s: usize, slab: &mut Slab) {
-        self.fill::<true>(s, slab);
+        self.fill::<AVX512>(s, slab);
+    }
+
+    /// [`Self::fill`] compiled for AVX2, with the row scans inlined.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and POPCNT.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,popcnt")]
+    unsafe fn fill_avx2(&self, s: usize, slab: &mut Slab) {
+        self.fill::<AVX2>(s, slab);
     }
 
     /// The rows of cells that particles of row (y, z) meet, with the image shifts of each.
@@ -268,7 +340,7 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
 
     /// Fills slab `s` with the members of its layers and their half neighbour lists.
     #[inline(always)]
-    fn fill<const AVX512: bool>(&self, s: usize, slab: &mut Slab) {
+    fn fill<const SIMD: u8>(&self, s: usize, slab: &mut Slab) {
         let (bx, cell_start, cell_order, binned) = (self.bx, self.cell_start, self.cell_order, self.binned);
         let [nx, ny, _] = self.grid;
         let [lx, _, _] = bx.lengths();
@@ -348,14 +420,14 @@ impl<F: Fn(usize, usize) -> bool + Sync> BuildPlan<'_, F> {
                             let (qx, (lo, hi)) = (qxs[k], windows[k]);
                             let q = [qx, pi[1] - sy, pi[2] - sz];
                             let before = nbrs.len();
-                            scan.cells::<AVX512>(nbrs, t.row, from, lo.max(0), hi.min(n - 1), q);
+                            scan.cells::<SIMD>(nbrs, t.row, from, lo.max(0), hi.min(n - 1), q);
                             imaged |= (sx != 0.0 || sy != 0.0 || sz != 0.0) && nbrs.len() > before;
                             let before = nbrs.len();
                             if lo < 0 {
-                                scan.cells::<AVX512>(nbrs, t.row, from, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
+                                scan.cells::<SIMD>(nbrs, t.row, from, lo + n, n - 1, [q[0] + lx, q[1], q[2]]);
                             }
                             if hi >= n {
-                                scan.cells::<AVX512>(nbrs, t.row, from, 0, hi - n, [q[0] - lx, q[1], q[2]]);
+                                scan.cells::<SIMD>(nbrs, t.row, from, 0, hi - n, [q[0] - lx, q[1], q[2]]);
                             }
                             imaged |= nbrs.len() > before;
                         } else {
@@ -611,7 +683,7 @@ impl NeighbourList {
         self.build_with(crate::cpu::simd(), bx, pos, may_exclude, excluded);
     }
 
-    /// [`Self::build`] on the SIMD path `level` (AVX-512 or portable).
+    /// [`Self::build`] on the SIMD path `level`.
     pub(crate) fn build_with(
         &mut self,
         level: crate::cpu::Simd,
@@ -653,15 +725,14 @@ impl NeighbourList {
             may_exclude,
             excluded,
         };
-        let avx512 = level == crate::cpu::Simd::Avx512;
-        self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| {
+        self.slabs.par_iter_mut().enumerate().for_each(|(s, slab)| match level {
             #[cfg(target_arch = "x86_64")]
-            if avx512 {
-                // SAFETY: the CPU has AVX-512 F and VL, BMI2 and POPCNT (`cpu::detected`).
-                unsafe { plan.fill_avx512(s, slab) };
-                return;
-            }
-            plan.fill::<false>(s, slab);
+            // SAFETY: the CPU has AVX-512 F and VL, BMI2 and POPCNT (`cpu::detected`).
+            crate::cpu::Simd::Avx512 => unsafe { plan.fill_avx512(s, slab) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2 and POPCNT (`cpu::detected`).
+            crate::cpu::Simd::Avx2 => unsafe { plan.fill_avx2(s, slab) },
+            _ => plan.fill::<PORTABLE>(s, slab),
         });
         self.pos_at_build.resize(pos.len(), [0.0; 3]);
         self.pos_at_build.par_iter_mut().zip(pos.par_iter()).with_min_len(4096).for_each(|(a, p)| *a = *p);
@@ -729,6 +800,28 @@ mod tests {
             }
         }
 
+        /// The AVX2 row scan keeps exactly the candidates, in the same order, that the portable
+        /// one keeps (every length, so each tail mask), appending after what is there.
+        #[cfg(target_arch = "x86_64")]
+        #[test]
+        fn avx2_row_scan_matches_portable(
+            pts in prop::collection::vec(prop::array::uniform3(-2.0f64..2.0), 0..40),
+            q in prop::array::uniform3(-1.0f64..1.0),
+            k0 in 0usize..1000,
+            range2 in 0.1f64..4.0,
+        ) {
+            if crate::cpu::detected() >= crate::cpu::Simd::Avx2 {
+                let xs: Vec<f64> = pts.iter().map(|p| p[0]).collect();
+                let ys: Vec<f64> = pts.iter().map(|p| p[1]).collect();
+                let zs: Vec<f64> = pts.iter().map(|p| p[2]).collect();
+                let (mut a, mut b) = (vec![7u32, 9], vec![7u32, 9]);
+                push_within(&mut a, q, &xs, &ys, &zs, k0, range2);
+                // SAFETY: the CPU has AVX2 and POPCNT (checked above).
+                unsafe { push_within_avx2(&mut b, q, &xs, &ys, &zs, k0, range2) };
+                prop_assert_eq!(a, b);
+            }
+        }
+
         /// The list holds exactly the pairs within cutoff + skin (each once) that brute force
         /// finds, in boxes from a single cell up to many, so every stencil path is exercised,
         /// with and without a Lees–Edwards offset; the portable and the SIMD builds agree.
@@ -752,12 +845,14 @@ mod tests {
             let pos: Vec<[f64; 3]> = (0..n).map(|_| [next() * l[0], next() * l[1], next() * l[2]]).collect();
             let mut nl = NeighbourList::new(&bx, 1.0, 0.3);
             nl.build(&bx, &pos, &[], |_, _| false);
-            // The portable build gives the same slabs, in the same order, as the SIMD one.
-            let mut portable = NeighbourList::new(&bx, 1.0, 0.3);
-            portable.build_with(crate::cpu::Simd::Portable, &bx, &pos, &[], |_, _| false);
-            for (a, b) in nl.slabs().iter().zip(portable.slabs()) {
-                prop_assert_eq!(&a.members, &b.members);
-                prop_assert_eq!((&a.offsets, &a.neighbours, &a.plain), (&b.offsets, &b.neighbours, &b.plain));
+            // Every SIMD build this CPU has gives the portable one's slabs, in the same order.
+            for level in crate::cpu::available() {
+                let mut other = NeighbourList::new(&bx, 1.0, 0.3);
+                other.build_with(level, &bx, &pos, &[], |_, _| false);
+                for (a, b) in nl.slabs().iter().zip(other.slabs()) {
+                    prop_assert_eq!(&a.members, &b.members);
+                    prop_assert_eq!((&a.offsets, &a.neighbours, &a.plain), (&b.offsets, &b.neighbours, &b.plain));
+                }
             }
             // A member marked plain meets every partner without a minimum image.
             for slab in nl.slabs() {

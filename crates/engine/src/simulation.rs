@@ -416,7 +416,7 @@ impl Simulation {
         }
         let rebuilds = self.nl.rebuilds();
         let mut neighbour_s = Vec::new();
-        for level in cpu::available().into_iter().filter(|&l| l != Simd::Avx2) {
+        for level in cpu::available() {
             self.kernels.neighbour = level;
             neighbour_s.push((level, cpu::best_of_three(&mut || self.rebuild_with(false))));
         }

@@ -57,7 +57,7 @@ fn kernels_are_chosen_by_timing_and_change_nothing() {
     assert_eq!(k.choice, Choice::Measured);
     let timed = |t: &[(Simd, f64)]| t.iter().map(|x| x.0).collect::<Vec<_>>();
     assert_eq!(timed(&k.pair_s), cpu::available());
-    assert_eq!(timed(&k.neighbour_s), cpu::available().into_iter().filter(|&l| l != Simd::Avx2).collect::<Vec<_>>());
+    assert_eq!(timed(&k.neighbour_s), cpu::available());
     let fastest = |t: &[(Simd, f64)]| t.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
     assert_eq!((k.pair, k.neighbour), (fastest(&k.pair_s), fastest(&k.neighbour_s)));
     assert_eq!(sim.neighbour_list().rebuilds(), 1);

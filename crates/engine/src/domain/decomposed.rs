@@ -1167,7 +1167,6 @@ impl<'c> Decomposed<'c> {
         let rebuilds = self.nl.rebuilds();
         let neighbour_s: Vec<(Simd, f64)> = cpu::available()
             .into_iter()
-            .filter(|&l| l != Simd::Avx2)
             .map(|level| (level, cpu::best_of_three(&mut || self.build_list(level))))
             .collect();
         self.nl.set_rebuilds(rebuilds);

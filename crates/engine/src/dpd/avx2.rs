@@ -12,45 +12,11 @@
 use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
 use crate::noise::{LANES, pair_noise_x4};
+use crate::pack::{PACK_32, PACK_64};
 use std::arch::x86_64::*;
 
 /// Lanes per vector.
-const W: usize = 4;
-
-/// For each mask of four lanes, the lanes that are set, in order, then zeros: the permutation
-/// that packs the kept 32-bit lanes to the front.
-const PACK_32: [[u32; W]; 16] = {
-    let mut table = [[0; W]; 16];
-    let mut mask = 0;
-    while mask < 16 {
-        let (mut kept, mut lane) = (0, 0);
-        while lane < W {
-            if mask >> lane & 1 == 1 {
-                table[mask][kept] = lane as u32;
-                kept += 1;
-            }
-            lane += 1;
-        }
-        mask += 1;
-    }
-    table
-};
-
-/// [`PACK_32`] for four 64-bit lanes, as the eight 32-bit halves that move with them.
-const PACK_64: [[u32; 2 * W]; 16] = {
-    let mut table = [[0; 2 * W]; 16];
-    let mut mask = 0;
-    while mask < 16 {
-        let mut k = 0;
-        while k < W {
-            table[mask][2 * k] = 2 * PACK_32[mask][k];
-            table[mask][2 * k + 1] = 2 * PACK_32[mask][k] + 1;
-            k += 1;
-        }
-        mask += 1;
-    }
-    table
-};
+const W: usize = crate::pack::W;
 
 /// Per-slab work arrays: one entry per pair within the cutoff of the current batch (plus a
 /// vector's worth of slack, since every store writes whole vectors).
