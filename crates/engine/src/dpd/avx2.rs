@@ -1,13 +1,14 @@
 //! The DPD pair kernel in AVX2 lanes: four candidates or pairs per instruction.
 //!
 //! The batches and passes of the AVX-512 kernel at half its width, for CPUs without AVX-512
-//! (AMD before Zen 4, Intel client cores): (1) masked gathers of the partners' positions, the
-//! minimum image in lanes and the pairs within the cutoff packed to the front of the vector by
-//! a permutation looked up from the lane mask (AVX2 has no compress), (2) one pass that gathers
-//! velocities, types and tags, draws the noise ([`pair_noise_x4`]) and evaluates the force
-//! vectors, and (3) the portable kernel's [`scatter`] in list order. Every floating-point
-//! operation is the portable one, in the same order and without fused multiply-adds, so the
-//! forces are the same to the last bit (a test checks it).
+//! (AMD before Zen 4, Intel client cores): (1) the partners' positions loaded row by row and
+//! transposed into lanes ([`load_rows`]: cheaper than three gathers on these CPUs), the minimum
+//! image in lanes and the pairs within the cutoff packed to the front of the vector by a
+//! permutation looked up from the lane mask (AVX2 has no compress), (2) one pass that loads
+//! velocities, types and tags the same way, draws the noise ([`pair_noise_x4`]) and evaluates
+//! the force vectors, and (3) the portable kernel's [`scatter`] in list order. Every
+//! floating-point operation is the portable one, in the same order and without fused
+//! multiply-adds, so the forces are the same to the last bit (a test checks it).
 
 use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
@@ -55,6 +56,29 @@ fn first_lanes(count: usize) -> (__m128i, __m256d) {
     (m32, _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32)))
 }
 
+/// `rows[j]` for the four indices `j`, as their x, y and z lanes: four masked loads (the
+/// fourth f64 of each row is never read) and a transpose, which costs less than three gathers
+/// on the CPUs that take this path.
+///
+/// # Safety
+/// Every index must be below `rows`' length.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load_rows(rows: *const [f64; 3], j: [u32; 4]) -> [__m256d; 3] {
+    let first3 = _mm256_setr_epi64x(-1, -1, -1, 0);
+    // SAFETY: each load reads the three f64 of one row below the length (the caller's
+    // promise); the fourth lane is masked off.
+    let [r0, r1, r2, r3] = j.map(|j| unsafe { _mm256_maskload_pd(rows.add(j as usize).cast(), first3) });
+    // (x0 x1 z0 z1), (y0 y1 · ·), (x2 x3 z2 z3), (y2 y3 · ·)
+    let (t0, t1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+    let (t2, t3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+    ]
+}
+
 /// The forces of one slab's pairs (see [`DpdForce::compute`]); `kinds` are the particle types
 /// widened to 32 bits (for gathers). Without `thermo` (every γ zero) only the conservative force
 /// is evaluated: no velocity, tag or noise is read.
@@ -80,7 +104,6 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     let rc_v = _mm256_set1_pd(rc);
     let one = _mm256_set1_pd(1.0);
     let zero = _mm256_setzero_pd();
-    let zi = _mm_setzero_si128();
     let u_shear = _mm256_set1_pd(inp.bx.shear_velocity());
     let nt = dpd.n_types as u32;
     let order = &nl.cell_order()[slab.members.clone()];
@@ -90,7 +113,6 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     // max_nbrs, and every store writes W lanes.
     let mut sc = Scratch::new(BATCH + max_nbrs + W);
     let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
-    let (pos, vel) = (inp.pos.as_ptr().cast::<f64>(), inp.vel.as_ptr().cast::<f64>());
     let tag = inp.tag.as_ptr().cast::<i32>();
     let (a_tab, g_tab, s_tab) = (dpd.a.as_ptr(), dpd.gamma.as_ptr(), dpd.sigma.as_ptr());
     let mut next = 0;
@@ -112,18 +134,16 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
             let start = m;
             for c in (0..nbrs.len()).step_by(W) {
                 let (lanes32, lanes64) = first_lanes((nbrs.len() - c).min(W));
-                // SAFETY: the masked load reads neighbours c.. below nbrs.len(); the gathers
-                // read (masked) positions of neighbours, below N; the stores write W lanes
+                // SAFETY: the masked load reads neighbours c.. below nbrs.len(); the rows
+                // loaded are of neighbours or of particle 0, below N; the stores write W lanes
                 // from m < BATCH + (neighbours of i so far), within the scratch; the tables
                 // are indexed by 4-bit masks.
                 unsafe {
+                    // Lanes past the neighbours load index 0 (their results are dropped).
                     let jv = _mm_maskload_epi32(nbrs.as_ptr().add(c).cast(), lanes32);
-                    let j3 = _mm_add_epi32(_mm_add_epi32(jv, jv), jv);
-                    let pj = [
-                        _mm256_mask_i32gather_pd::<8>(zero, pos, j3, lanes64),
-                        _mm256_mask_i32gather_pd::<8>(zero, pos.add(1), j3, lanes64),
-                        _mm256_mask_i32gather_pd::<8>(zero, pos.add(2), j3, lanes64),
-                    ];
+                    let mut js = [0u32; W];
+                    _mm_storeu_si128(js.as_mut_ptr().cast(), jv);
+                    let pj = load_rows(inp.pos.as_ptr(), js);
                     let mut d = [_mm256_sub_pd(p[0], pj[0]), _mm256_sub_pd(p[1], pj[1]), _mm256_sub_pd(p[2], pj[2])];
                     let mut nz = zero;
                     if !plain {
@@ -169,16 +189,27 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
         }
         // Pass 2: relative velocities, coefficients, noise and force vectors, W pairs at a time.
         for n in (0..m).step_by(W) {
-            let (lanes32, lanes64) = first_lanes((m - n).min(W));
-            // SAFETY: every load reads W lanes from n < m within the scratch; the gathers read
-            // (masked) velocities, types and tags of partners (below N) and type-pair
-            // coefficients (row_i + kind_j < n_types²); the stores write W lanes from n; the
+            let (_, lanes64) = first_lanes((m - n).min(W));
+            // SAFETY: every load reads W lanes from n < m within the scratch, whose partner
+            // indices are all below N (written from the list, or 0) and rows all row_i of a
+            // particle; so the velocities, types and tags read are of particles, and the
+            // coefficients row_i + kind_j < n_types²; the stores write W lanes from n; the
             // tally's lanes n % LANES .. + W lie within its LANES (a multiple of W).
             unsafe {
-                let jv = _mm_loadu_si128(sc.j.as_ptr().add(n).cast());
-                let kind_j = _mm_mask_i32gather_epi32::<4>(zi, kinds.as_ptr().cast(), jv, lanes32);
-                let t = _mm_add_epi32(_mm_loadu_si128(sc.row_i.as_ptr().add(n).cast()), kind_j);
-                let a = _mm256_mask_i32gather_pd::<8>(zero, a_tab, t, lanes64);
+                // Lanes past the batch's pairs hold indices of earlier partners, or 0, and
+                // the rows of earlier particles i.
+                let js: [u32; W] = *sc.j.as_ptr().add(n).cast();
+                let rows: [u32; W] = *sc.row_i.as_ptr().add(n).cast();
+                let t: [u32; W] = std::array::from_fn(|l| rows[l] + *kinds.get_unchecked(js[l] as usize));
+                let coefficient = |table: *const f64| {
+                    _mm256_setr_pd(
+                        *table.add(t[0] as usize),
+                        *table.add(t[1] as usize),
+                        *table.add(t[2] as usize),
+                        *table.add(t[3] as usize),
+                    )
+                };
+                let a = coefficient(a_tab);
                 let d = [
                     _mm256_loadu_pd(sc.d[0].as_ptr().add(n)),
                     _mm256_loadu_pd(sc.d[1].as_ptr().add(n)),
@@ -190,12 +221,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
                 let w = _mm256_sub_pd(one, _mm256_mul_pd(r, inv_rc));
                 let fc = _mm256_mul_pd(_mm256_mul_pd(a, w), inv_r);
                 let (fd, fr) = if thermo {
-                    let j3 = _mm_add_epi32(_mm_add_epi32(jv, jv), jv);
-                    let vj = [
-                        _mm256_mask_i32gather_pd::<8>(zero, vel, j3, lanes64),
-                        _mm256_mask_i32gather_pd::<8>(zero, vel.add(1), j3, lanes64),
-                        _mm256_mask_i32gather_pd::<8>(zero, vel.add(2), j3, lanes64),
-                    ];
+                    let vj = load_rows(inp.vel.as_ptr(), js);
                     let vjx = if SHEAR { _mm256_add_pd(vj[0], _mm256_loadu_pd(sc.ux.as_ptr().add(n))) } else { vj[0] };
                     let vi = [
                         _mm256_loadu_pd(sc.vi[0].as_ptr().add(n)),
@@ -209,9 +235,13 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
                         ),
                         _mm256_mul_pd(d[2], _mm256_sub_pd(vi[2], vj[2])),
                     );
-                    let g = _mm256_mask_i32gather_pd::<8>(zero, g_tab, t, lanes64);
-                    let s = _mm256_mask_i32gather_pd::<8>(zero, s_tab, t, lanes64);
-                    let tag_j = _mm_mask_i32gather_epi32::<4>(zi, tag, jv, lanes32);
+                    let (g, s) = (coefficient(g_tab), coefficient(s_tab));
+                    let tag_j = _mm_setr_epi32(
+                        *tag.add(js[0] as usize),
+                        *tag.add(js[1] as usize),
+                        *tag.add(js[2] as usize),
+                        *tag.add(js[3] as usize),
+                    );
                     let tag_i = _mm_loadu_si128(sc.tag_i.as_ptr().add(n).cast());
                     let theta =
                         pair_noise_x4(inp.seed, inp.step, _mm_min_epu32(tag_i, tag_j), _mm_max_epu32(tag_i, tag_j));
