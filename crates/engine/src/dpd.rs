@@ -247,45 +247,35 @@ impl DpdForce {
             total
         };
         #[cfg(target_arch = "x86_64")]
-        if level == Simd::Avx512 && n < i32::MAX as usize / 3 {
+        if level >= Simd::Avx2 && n < i32::MAX as usize / 3 {
             // Types widened to 32 bits, for gathers.
             let kinds: Vec<u32> = inp.kind.iter().map(|&k| u32::from(k)).collect();
-            return tally(nl.phased(|slab| {
-                // SAFETY: the CPU has AVX-512 F, VL and DQ, BMI2 and POPCNT (detected), the
-                // facts above are checked, and 3 N < 2³¹.
-                unsafe {
-                    match (measure, shear) {
-                        (true, false) => {
-                            avx512::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+            // The lane kernel of module `$m` with its const parameters chosen at run time.
+            macro_rules! lane_kernel {
+                ($m:ident) => {
+                    tally(nl.phased(|slab| {
+                        // SAFETY: the CPU has the module's instruction sets (`level` does not
+                        // exceed what was detected), the facts above are checked, and 3 N < 2³¹.
+                        unsafe {
+                            match (measure, shear) {
+                                (true, false) => {
+                                    $m::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+                                }
+                                (false, false) => {
+                                    $m::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared, thermo)
+                                }
+                                (true, true) => {
+                                    $m::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared, thermo)
+                                }
+                                (false, true) => {
+                                    $m::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared, thermo)
+                                }
+                            }
                         }
-                        (false, false) => {
-                            avx512::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared, thermo)
-                        }
-                        (true, true) => avx512::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared, thermo),
-                        (false, true) => {
-                            avx512::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared, thermo)
-                        }
-                    }
-                }
-            }));
-        }
-        #[cfg(target_arch = "x86_64")]
-        if level == Simd::Avx2 && n < i32::MAX as usize / 3 {
-            let kinds: Vec<u32> = inp.kind.iter().map(|&k| u32::from(k)).collect();
-            return tally(nl.phased(|slab| {
-                // SAFETY: the CPU has AVX2 (detected), the facts above are checked, and
-                // 3 N < 2³¹.
-                unsafe {
-                    match (measure, shear) {
-                        (true, false) => avx2::slab_kernel::<true, false>(self, nl, slab, inp, &kinds, &shared, thermo),
-                        (false, false) => {
-                            avx2::slab_kernel::<false, false>(self, nl, slab, inp, &kinds, &shared, thermo)
-                        }
-                        (true, true) => avx2::slab_kernel::<true, true>(self, nl, slab, inp, &kinds, &shared, thermo),
-                        (false, true) => avx2::slab_kernel::<false, true>(self, nl, slab, inp, &kinds, &shared, thermo),
-                    }
-                }
-            }));
+                    }))
+                };
+            }
+            return if level == Simd::Avx512 { lane_kernel!(avx512) } else { lane_kernel!(avx2) };
         }
         let tallies = nl.phased(|slab| match (measure, shear) {
             (true, false) => self.slab_kernel::<true, false>(nl, slab, inp, &shared, thermo),
@@ -492,6 +482,38 @@ fn scatter(segments: &[(usize, usize)], js: &[u32], f: [&[f64]; 3], shared: &Sha
             fi_out[2] += fi[2];
         }
         first = end;
+    }
+}
+
+/// Per-slab work arrays of the AVX2 and AVX-512 kernels: one entry per pair within the cutoff
+/// of the current batch (plus a vector's worth of slack, since every store writes whole
+/// vectors).
+#[cfg(target_arch = "x86_64")]
+struct LaneScratch {
+    j: Vec<u32>,
+    tag_i: Vec<u32>,
+    row_i: Vec<u32>,
+    vi: [Vec<f64>; 3],
+    ux: Vec<f64>,
+    d: [Vec<f64>; 3],
+    r2: Vec<f64>,
+    f: [Vec<f64>; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl LaneScratch {
+    fn new(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self {
+            j: vec![0; n],
+            tag_i: vec![0; n],
+            row_i: vec![0; n],
+            vi: [z(), z(), z()],
+            ux: z(),
+            d: [z(), z(), z()],
+            r2: z(),
+            f: [z(), z(), z()],
+        }
     }
 }
 

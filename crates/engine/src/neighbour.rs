@@ -142,7 +142,7 @@ unsafe fn push_within_avx2(
     k0: usize,
     range2: f64,
 ) {
-    use crate::pack::{PACK_32, W};
+    use crate::pack::{PACK_32, W, first_lanes};
     use std::arch::x86_64::*;
     let n = xs.len();
     let (ys, zs) = (&ys[..n], &zs[..n]);
@@ -158,11 +158,7 @@ unsafe fn push_within_avx2(
     let rounds = if n <= 4 * W { 4 } else { n.div_ceil(W) };
     let mut c = 0;
     for _ in 0..rounds {
-        let rest = n.saturating_sub(c).min(W) as i32;
-        let lanes = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpgt_epi32(
-            _mm_set1_epi32(rest),
-            _mm_setr_epi32(0, 1, 2, 3),
-        )));
+        let (_, lanes) = first_lanes(n.saturating_sub(c).min(W));
         // SAFETY: the masked loads touch only elements c..c + 4 that lie below n (none when
         // c ≥ n); the store writes 4 entries from base + m with m ≤ n, within the n + 4
         // reserved above; the table is indexed by a 4-bit mask.

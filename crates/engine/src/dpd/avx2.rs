@@ -10,51 +10,14 @@
 //! floating-point operation is the portable one, in the same order and without fused
 //! multiply-adds, so the forces are the same to the last bit (a test checks it).
 
-use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
+use super::{BATCH, DpdForce, LaneScratch, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
 use crate::noise::{LANES, pair_noise_x4};
-use crate::pack::{PACK_32, PACK_64};
+use crate::pack::{PACK_32, PACK_64, first_lanes};
 use std::arch::x86_64::*;
 
 /// Lanes per vector.
 const W: usize = crate::pack::W;
-
-/// Per-slab work arrays: one entry per pair within the cutoff of the current batch (plus a
-/// vector's worth of slack, since every store writes whole vectors).
-struct Scratch {
-    j: Vec<u32>,
-    tag_i: Vec<u32>,
-    row_i: Vec<u32>,
-    vi: [Vec<f64>; 3],
-    ux: Vec<f64>,
-    d: [Vec<f64>; 3],
-    r2: Vec<f64>,
-    f: [Vec<f64>; 3],
-}
-
-impl Scratch {
-    fn new(n: usize) -> Self {
-        let z = || vec![0.0; n];
-        Self {
-            j: vec![0; n],
-            tag_i: vec![0; n],
-            row_i: vec![0; n],
-            vi: [z(), z(), z()],
-            ux: z(),
-            d: [z(), z(), z()],
-            r2: z(),
-            f: [z(), z(), z()],
-        }
-    }
-}
-
-/// The first `count` of four lanes (`count` ≤ 4), as 32-bit and as 64-bit masks.
-#[target_feature(enable = "avx2")]
-#[inline]
-fn first_lanes(count: usize) -> (__m128i, __m256d) {
-    let m32 = _mm_cmpgt_epi32(_mm_set1_epi32(count as i32), _mm_setr_epi32(0, 1, 2, 3));
-    (m32, _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32)))
-}
 
 /// `rows[j]` for the four indices `j`, as their x, y and z lanes: four masked loads (the
 /// fourth f64 of each row is never read) and a transpose, which costs less than three gathers
@@ -111,7 +74,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
     // A batch stops growing once it holds BATCH pairs; its last particle may add up to
     // max_nbrs, and every store writes W lanes.
-    let mut sc = Scratch::new(BATCH + max_nbrs + W);
+    let mut sc = LaneScratch::new(BATCH + max_nbrs + W);
     let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
     let tag = inp.tag.as_ptr().cast::<i32>();
     let (a_tab, g_tab, s_tab) = (dpd.a.as_ptr(), dpd.gamma.as_ptr(), dpd.sigma.as_ptr());

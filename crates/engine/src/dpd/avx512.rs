@@ -8,42 +8,13 @@
 //! one, in the same order and without fused multiply-adds, so the forces are the same to the last
 //! bit (a test checks it).
 
-use super::{BATCH, DpdForce, LaneTally, PairInputs, PairTally, SharedForces, scatter};
+use super::{BATCH, DpdForce, LaneScratch, LaneTally, PairInputs, PairTally, SharedForces, scatter};
 use crate::neighbour::{NeighbourList, Slab};
 use crate::noise::pair_noise_x8;
 use std::arch::x86_64::*;
 
 /// Lanes per vector.
 const W: usize = 8;
-
-/// Per-slab work arrays: one entry per pair within the cutoff of the current batch (plus a
-/// vector's worth of slack, since every store writes whole vectors).
-struct Scratch {
-    j: Vec<u32>,
-    tag_i: Vec<u32>,
-    row_i: Vec<u32>,
-    vi: [Vec<f64>; 3],
-    ux: Vec<f64>,
-    d: [Vec<f64>; 3],
-    r2: Vec<f64>,
-    f: [Vec<f64>; 3],
-}
-
-impl Scratch {
-    fn new(n: usize) -> Self {
-        let z = || vec![0.0; n];
-        Self {
-            j: vec![0; n],
-            tag_i: vec![0; n],
-            row_i: vec![0; n],
-            vi: [z(), z(), z()],
-            ux: z(),
-            d: [z(), z(), z()],
-            r2: z(),
-            f: [z(), z(), z()],
-        }
-    }
-}
 
 /// The forces of one slab's pairs (see [`DpdForce::compute`]); `kinds` are the particle types
 /// widened to 32 bits (for gathers). Without `thermo` (every γ zero) only the conservative force
@@ -77,7 +48,7 @@ pub(super) unsafe fn slab_kernel<const MEASURE: bool, const SHEAR: bool>(
     let max_nbrs = slab.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0);
     // A batch stops growing once it holds BATCH pairs; its last particle may add up to
     // max_nbrs, and every store writes W lanes.
-    let mut sc = Scratch::new(BATCH + max_nbrs + W);
+    let mut sc = LaneScratch::new(BATCH + max_nbrs + W);
     let mut segments: Vec<(usize, usize)> = Vec::with_capacity(BATCH);
     let (pos, vel, tag) = (inp.pos.as_ptr().cast::<f64>(), inp.vel.as_ptr().cast::<f64>(), inp.tag.as_ptr());
     let (a_tab, g_tab, s_tab) = (dpd.a.as_ptr(), dpd.gamma.as_ptr(), dpd.sigma.as_ptr());
