@@ -405,3 +405,65 @@ fn bonded_pairs_excluded_as_in_one_process() {
         assert!((pressure / reference - 1.0).abs() < 1e-9, "{grid}: P {pressure} against {reference}");
     }
 }
+
+/// Whether coordinate `x` lies in the ghost layer of width `g` above (`upper`) or below the
+/// interval [lo, hi) of a periodic axis of length `l`.
+fn in_layer(x: f64, lo: f64, hi: f64, g: f64, l: f64, upper: bool) -> bool {
+    let d = if upper { x - hi } else { lo - x };
+    let d = d.rem_euclid(l);
+    if upper { d < g } else { d > 0.0 && d <= g }
+}
+
+/// The ghosts are a half shell: each rank holds exactly the particles of other ranks within
+/// the ghost width of its domain along the cut axes, on both sides of every cut axis but the
+/// last, and only above it along the last (edges and corners included). On 1x1x2 that is one
+/// layer per rank, half the full shell's count.
+#[test]
+fn ghosts_are_a_half_shell() {
+    let (sys, dpd, step) = settled(FluidSpec::solvent(12.0, 3));
+    let g = dpd.cutoff() + Settings::default().skin;
+    let l = sys.bx.lengths();
+    for grid in ["1x1x2", "1x2x2", "2x1x3"] {
+        let rg = RankGrid::parse(grid).unwrap();
+        let counts = ThreadComm::run(rg.ranks(), |comm: &dyn Comm| {
+            let d = Decomposed::new(comm, &sys, dpd.clone(), settings(1), Some(rg), step).unwrap();
+            (d.owned(), d.ghosts())
+        });
+        let half = (0..3).rev().find(|&k| rg.dims[k] > 1).unwrap();
+        let mut all_ghosts = 0;
+        for (rank, &(owned, ghosts)) in counts.iter().enumerate() {
+            let c = rg.coords(rank);
+            let edges = |k: usize| (rg.lower_edge(k, c[k], l[k]), rg.lower_edge(k, (c[k] + 1) % rg.dims[k], l[k]));
+            let (mut mine, mut expected) = (0, 0);
+            for r in &sys.particles.pos {
+                let (mut inside, mut near) = (true, true);
+                for k in (0..3).filter(|&k| rg.dims[k] > 1) {
+                    let (lo, hi) = edges(k);
+                    let hi = if hi <= lo { l[k] } else { hi };
+                    let x = r[k].rem_euclid(l[k]);
+                    let here = rg.owner_along(k, x, l[k]) == c[k];
+                    inside &= here;
+                    near &= here
+                        || in_layer(x, lo, hi, g, l[k], true)
+                        || (k != half && in_layer(x, lo, hi, g, l[k], false));
+                }
+                mine += usize::from(inside);
+                expected += usize::from(near && !inside);
+            }
+            assert_eq!(owned, mine, "{grid}, rank {rank}: owned");
+            assert_eq!(ghosts, expected, "{grid}, rank {rank}: ghosts");
+            all_ghosts += ghosts;
+        }
+        eprintln!("{grid}: {all_ghosts} ghosts over {} ranks", rg.ranks());
+    }
+    // On 1x1x2 each rank holds one layer: g / L of the particles each, a quarter of them in all
+    // within 5 %.
+    let n = sys.particles.len() as f64;
+    let two = ThreadComm::run(2, |comm: &dyn Comm| {
+        Decomposed::new(comm, &sys, dpd.clone(), settings(1), RankGrid::parse("1x1x2").ok(), step).unwrap().ghosts()
+    });
+    let want = n * g / l[2];
+    for got in two {
+        assert!((got as f64 - want).abs() < 0.05 * want, "{got} ghosts against {want:.0} for one layer");
+    }
+}

@@ -19,7 +19,7 @@
 //!   within 1 % of kBT and P within errors of the one-process run on 3 and 4 ranks; under
 //!   `shardlow` on 2 ranks, P and T within errors of one process.
 //! - Under Lees–Edwards shear with z cut (the ghosts across the sheared boundary carry the
-//!   flow), the midpoint sweep's shear stress within errors of one process.
+//!   flow), the midpoint sweep's T and shear stress within errors of one process over 200 τ0.
 
 mod common;
 
@@ -221,24 +221,28 @@ fn midpoint_substeps_on_ranks_keep_the_one_process_bond_width() {
     assert!(z.abs() < 4.0, "{two:?} on 2 ranks against {one:?} (z = {z:.1})");
 }
 
-/// Mean and standard error (20 blocks) of T, P and P_xz sampled every 10 steps over `samples`
-/// samples after `settle` steps.
+/// Mean and standard error of T, P and P_xz sampled every 10 steps over `samples` samples
+/// after `settle` steps, from 20 blocks, or from blocks of 250 steps (10 τ0 at dt = 0.04)
+/// when `long_blocks` (under shear: there the slow modes of the flow make 5 τ0 blocks
+/// underestimate the error of T by up to a factor of 2, by block scans over 800 τ0).
 type Means = [(f64, f64); 3];
 
-fn sample(samples: usize, run: &mut dyn FnMut() -> [f64; 3]) -> Means {
+fn sample(samples: usize, long_blocks: bool, run: &mut dyn FnMut() -> [f64; 3]) -> Means {
     let mut series = [Vec::new(), Vec::new(), Vec::new()];
     for _ in 0..samples {
         for (s, v) in series.iter_mut().zip(run()) {
             s.push(v);
         }
     }
-    series.map(|s| common::block_mean_err(&s, 20))
+    let blocks = if long_blocks { samples / 25 } else { 20 };
+    series.map(|s| common::block_mean_err(&s, blocks))
 }
 
 fn one_process(sys: &System, dpd: &DpdForce, s: Settings, settle: u64, samples: usize) -> Means {
+    let long_blocks = s.shear != Shear::None;
     let mut sim = Simulation::new(sys.clone(), dpd.clone(), s).unwrap();
     sim.run(settle).unwrap();
-    sample(samples, &mut || {
+    sample(samples, long_blocks, &mut || {
         sim.run(10).unwrap();
         let th = sim.thermo();
         [th.temperature, th.pressure(), th.pressure_tensor().0[4]]
@@ -250,7 +254,7 @@ fn on_ranks(sys: &System, dpd: &DpdForce, s: Settings, grid: &str, settle: u64, 
     let mut out = ThreadComm::run(g.ranks(), |comm: &dyn Comm| {
         let mut d = Decomposed::new(comm, sys, dpd.clone(), s.clone(), Some(g), 0).unwrap();
         d.run(settle).unwrap();
-        sample(samples, &mut || {
+        sample(samples, s.shear != Shear::None, &mut || {
             d.run(10).unwrap();
             let th = d.thermo();
             [th.temperature, th.pressure(), th.pressure_tensor().0[4]]
@@ -301,10 +305,10 @@ fn sheared_midpoint_on_ranks_has_the_one_process_shear_stress() {
     let rate = 0.5;
     common::start_on_profile(&mut sys, rate);
     let s = Settings { shear: Shear::Steady { rate, start: 0.0 }, ..settings(Integrator::ShardlowMidpoint, 0.04, 1) };
-    // 100 τ0 after 4 τ0.
-    let reference = one_process(&sys, &dpd, s.clone(), 100, 250);
+    // 200 τ0 after 4 τ0, in 20 blocks of 10 τ0.
+    let reference = one_process(&sys, &dpd, s.clone(), 100, 500);
     for grid in ["1x1x2", "1x2x2"] {
-        let m = on_ranks(&sys, &dpd, s.clone(), grid, 100, 250);
+        let m = on_ranks(&sys, &dpd, s.clone(), grid, 100, 500);
         let (zt, zs) = (z(m[0], reference[0]), z(m[2], reference[2]));
         eprintln!(
             "sheared midpoint, {grid}: T {:.4} (z {zt:+.2}), P_xz {:.4} ± {:.4} against {:.4} ± {:.4} (z {zs:+.2})",

@@ -3,17 +3,23 @@
 //! Each rank stores its owned particles first and then ghosts: copies of the other ranks'
 //! particles within `cutoff + skin` of its domain, received axis by axis (x, then y, then z,
 //! each pass forwarding what the earlier ones received, so edge and corner ghosts arrive
-//! too). Positions are kept in the rank's own frame, the domain's lower corner less one ghost
-//! width along each cut axis, in a local periodic box one ghost width larger than the domain
-//! on each side of a cut axis (an uncut axis keeps the global box's periodicity). Pairs of two
-//! ghosts are left out of the neighbour list, which also drops the false pairs the local
-//! periodicity makes, since these join opposite ghost layers only.
+//! too). Along the last cut axis (the *half axis*) ghosts come from the upper neighbour only:
+//! a half shell, as in LAMMPS' and HOOMD-blue's newton-on exchanges, which halves the ghosts
+//! of a grid cut along one axis. Positions are kept in the rank's own frame, the domain's
+//! lower corner less one ghost width along each cut axis, in a local periodic box one ghost
+//! width larger than the domain on each side of a cut axis (an uncut axis keeps the global
+//! box's periodicity). Pairs of two ghosts are left out of the neighbour list, which also
+//! drops the false pairs the local periodicity makes; those between an owned particle and an
+//! upper ghost through the empty lower layer are farther apart than a ghost width at the
+//! build, so never listed.
 //!
-//! A pair of an owned particle and a ghost, and a bond between beads of two ranks, is
-//! computed on the rank that owns the lower tag (newton on); the ghosts' forces are then sent
-//! back to their owners. So every pair and bond is computed once, and the virial and energies
-//! of all ranks add up to the whole system's. Sums over ranks are taken in a fixed order
-//! ([`Comm::sum`]), the same bits on every rank.
+//! Every pair and bond is computed on one rank (newton on), and the ghosts' forces are then
+//! sent back to their owners: a pair of an owned particle and a ghost from beyond the upper
+//! face along the half axis on this rank (its owner holds no ghosts from below); one with a
+//! ghost from across another face (whose owner holds this rank's particle as a ghost too) on
+//! the rank that owns the lower tag. So the virial and energies of all ranks add up to the
+//! whole system's. Sums over ranks are taken in a fixed order ([`Comm::sum`]), the same bits
+//! on every rank.
 //!
 //! At a neighbour-list rebuild (decided on the largest displacements over all ranks) particles
 //! that left their domain migrate to the neighbour's, and the ghosts are chosen anew; between
@@ -38,8 +44,8 @@
 //! its own particles (all ranks together); then, colour by colour of the rank grid
 //! ([`RankGrid::colour`]: ranks of one colour are never neighbours, and a domain is at least
 //! two cutoffs wide, so no particle lies within the cutoff of two of them), the ranks of that
-//! colour sweep the pairs of an owned particle and a ghost that they keep (those whose lower
-//! tag they own), the ghosts' velocity changes are sent back to their owners and the ghosts
+//! colour sweep the pairs of an owned particle and a ghost that they keep (by the rule above),
+//! the ghosts' velocity changes are sent back to their owners and the ghosts
 //! refreshed. Each pair is swept once, seeing its particles' current velocities, as in one
 //! process; only the order differs, which the splitting leaves free: runs are bit-identical for
 //! any thread count on a fixed grid and statistically the same across grids (not to round-off,
@@ -119,6 +125,9 @@ pub struct Decomposed<'c> {
     /// Global position = local position + origin.
     origin: [f64; 3],
     cut: [bool; 3],
+    /// The last cut axis (none when nothing is cut), along which ghosts come from the upper
+    /// neighbour only (the half shell; see the module docs).
+    half: Option<usize>,
     ghost: f64,
     types: Vec<ParticleType>,
     inv_mass: Vec<f64>,
@@ -135,7 +144,7 @@ pub struct Decomposed<'c> {
     settings: Settings,
     /// Every bond of the system (each rank holds them all).
     bonds: Bonds,
-    /// The bonds this rank computes: those whose lower tag it owns.
+    /// The bonds this rank computes: those it keeps ([`Self::keeps`]).
     local_bonds: Bonds,
     /// Every rigid body (each rank integrates them all, from forces summed over the ranks).
     bodies: Vec<RigidBody>,
@@ -153,6 +162,10 @@ pub struct Decomposed<'c> {
     /// Per stored particle: a ghost, or an owned particle within a ghost width of a cut face
     /// at the build (the only ones that can have a ghost within the cutoff before the next).
     border: Vec<bool>,
+    /// Per stored particle: a ghost owned by a rank across the upper face along the half axis
+    /// (no rank there holds this rank's particles as ghosts, so every pair with one is kept
+    /// here).
+    beyond: Vec<bool>,
     step: u64,
     /// The strain now and at the last build (0 without shear).
     strain: f64,
@@ -348,6 +361,7 @@ impl<'c> Decomposed<'c> {
             local,
             origin,
             cut,
+            half: (0..3).rev().find(|&k| cut[k]),
             ghost,
             types: system.types.clone(),
             inv_mass: system.types.iter().map(|t| 1.0 / t.mass).collect(),
@@ -370,6 +384,7 @@ impl<'c> Decomposed<'c> {
             passes: Vec::new(),
             may_exclude: Vec::new(),
             border: Vec::new(),
+            beyond: Vec::new(),
             step,
             strain,
             strain_at_build: strain,
@@ -419,15 +434,12 @@ impl<'c> Decomposed<'c> {
     }
 
     /// The lengths of the bonds `pairs` (tags), in their order, the same on every rank
-    /// (collective): each measured on the rank that owns its lower tag.
+    /// (collective): each measured on the rank that computes it (NaN for a pair farther apart
+    /// than the ghost width, which no rank holds both beads of).
     pub fn bond_lengths(&self, pairs: &[(u32, u32)]) -> Vec<f64> {
-        let p = &self.particles;
         let mut mine = Vec::new();
         for (k, &(a, b)) in pairs.iter().enumerate() {
-            let (a, b) = (a.min(b), a.max(b));
-            if let (Some(i), Some(j)) = (p.find(a), p.find(b))
-                && i < self.n_owned
-            {
+            if let Some((i, j)) = self.bond_here(a, b) {
                 mine.extend([k as f64, self.distance(i, j)]);
             }
         }
@@ -1090,36 +1102,62 @@ impl<'c> Decomposed<'c> {
         self.push_beads(owned_beads);
         self.n_owned = self.particles.len();
         self.make_ghosts();
-        self.push_beads(ghost_beads);
+        self.beyond.clear();
+        self.beyond.resize(self.particles.len(), false);
+        for pass in self.passes.iter().filter(|p| Some(p.axis) == self.half) {
+            self.beyond[pass.recv.clone()].fill(true);
+        }
+        self.beyond.extend(ghost_beads.iter().map(|&(_, beyond)| beyond));
+        self.push_beads(ghost_beads.into_iter().map(|(b, _)| b).collect());
         self.beads.sort_by_key(|b| (b.body, b.member));
         self.place_beads();
-        let p = &mut self.particles;
-        p.index_tags(self.n_tags);
-        // The bonds whose lower tag this rank owns; their other bead must be here too.
-        let n_owned = self.n_owned;
-        let owned = |t: u32| p.find(t).is_some_and(|i| i < n_owned);
-        let too_long =
-            self.bonds.list().iter().find(|b| owned(b.a) && p.find(b.b).is_none()).map(|b| EngineError::BlowUp {
-                step: self.step,
-                tag: b.a,
-                what: format!(
-                    "is bonded to tag {} farther than cutoff + skin = {} rc away: a bond that long cannot \
-                     be computed across domains",
-                    b.b, self.ghost
-                ),
-            });
-        self.agree(too_long)?;
-        let p = &self.particles;
-        let owned = |t: u32| p.find(t).is_some_and(|i| i < n_owned);
-        self.local_bonds = self.bonds.subset(|b| owned(b.a));
+        self.particles.index_tags(self.n_tags);
+        self.local_bonds = self.bonds.subset(|b| self.bond_here(b.a, b.b).is_some());
+        self.check_bonds_kept()?;
         self.build_list(self.kernels.neighbour);
         self.strain_at_build = self.strain;
         self.built_bond_generation = self.bonds.generation();
         Ok(())
     }
 
+    /// The storage indices of the particles tagged `a` and `b` if this rank computes their pair
+    /// or bond: both are here, at least one is owned, and [`keeps`] says so.
+    fn bond_here(&self, a: u32, b: u32) -> Option<(usize, usize)> {
+        let p = &self.particles;
+        let (i, j) = (p.find(a)?, p.find(b)?);
+        keeps(self.n_owned, &p.tag, &self.beyond, i, j).then_some((i, j))
+    }
+
+    /// Checks that every bond is computed on exactly one rank (collective): a bond longer than
+    /// the ghost width has both beads on no rank, and so is computed nowhere.
+    fn check_bonds_kept(&self) -> Result<(), EngineError> {
+        let kept = self.comm.all_gather(&[self.local_bonds.len() as f64]);
+        if kept.iter().map(|k| k[0]).sum::<f64>() == self.bonds.len() as f64 {
+            return Ok(());
+        }
+        // Rare (a blow-up): name the first bond not kept exactly once.
+        let mine: Vec<f64> = self.local_bonds.list().iter().flat_map(|b| [b.a as f64, b.b as f64]).collect();
+        let mut count = std::collections::HashMap::<(u32, u32), usize>::new();
+        for part in self.comm.all_gather(&mine) {
+            for r in part.chunks_exact(2) {
+                *count.entry((r[0] as u32, r[1] as u32)).or_default() += 1;
+            }
+        }
+        let bad =
+            self.bonds.list().iter().find(|b| count.get(&(b.a, b.b)) != Some(&1)).expect("a bond kept twice or never");
+        Err(EngineError::BlowUp {
+            step: self.step,
+            tag: bad.a,
+            what: format!(
+                "is bonded to tag {} farther than cutoff + skin = {} rc away: a bond that long cannot be \
+                 computed across domains",
+                bad.b, self.ghost
+            ),
+        })
+    }
+
     /// Builds the neighbour list on the SIMD path `level`: pairs of two ghosts are dropped,
-    /// and a pair of an owned particle and a ghost is kept by the rank that owns the lower tag.
+    /// and a pair of an owned particle and a ghost is kept where [`keeps`] says.
     fn build_list(&mut self, level: Simd) {
         let n_owned = self.n_owned;
         let p = &self.particles;
@@ -1141,15 +1179,10 @@ impl<'c> Decomposed<'c> {
         let body = &p.body;
         let tags = &p.tag;
         let pool = &self.pool;
-        let (nl, local, may_exclude) = (&mut self.nl, &self.local, &self.may_exclude);
+        let (nl, local, may_exclude, beyond) = (&mut self.nl, &self.local, &self.may_exclude, &self.beyond);
         pool.install(|| {
             nl.build_with(level, local, &p.pos, may_exclude, |i, j| {
-                let (gi, gj) = (i >= n_owned, j >= n_owned);
-                (gi && gj)
-                    || (gi != gj && {
-                        let (own, other) = if gi { (tags[j], tags[i]) } else { (tags[i], tags[j]) };
-                        own > other
-                    })
+                !keeps(n_owned, tags, beyond, i, j)
                     || (body[i] != NO_BODY && body[i] == body[j])
                     || (!bonded_interact && bonds.contains(tags[i], tags[j]))
             })
@@ -1211,9 +1244,11 @@ impl<'c> Decomposed<'c> {
     }
 
     /// The bodies' beads within this rank's domain (owned) and within a ghost width of it
-    /// (ghosts), each with the image counts that place it in the local frame; every rank
-    /// finds them itself from the bodies, which it holds whole.
-    fn find_beads(&self) -> (Vec<LocalBead>, Vec<LocalBead>) {
+    /// (ghosts; along the half axis on the upper side only, as the free ghosts), each with the
+    /// image counts that place it in the local frame, and each ghost with whether it lies
+    /// beyond the upper face along the half axis; every rank finds them itself from the
+    /// bodies, which it holds whole.
+    fn find_beads(&self) -> (Vec<LocalBead>, Vec<(LocalBead, bool)>) {
         let lengths = self.global.lengths();
         let local = self.local.lengths();
         let me = self.grid.coords(self.comm.rank());
@@ -1222,7 +1257,7 @@ impl<'c> Decomposed<'c> {
             for (member, (s, _)) in b.member_motion().into_iter().enumerate() {
                 let mut r: [f64; 3] = std::array::from_fn(|k| b.com[k] + s[k]);
                 let mut image = [0i32; 3];
-                let (mut inside, mut mine) = (true, true);
+                let (mut inside, mut mine, mut beyond) = (true, true, false);
                 // z first: under shear, the image one period up in z is shifted along x.
                 for k in [2, 1, 0] {
                     if k == 0 {
@@ -1234,7 +1269,8 @@ impl<'c> Decomposed<'c> {
                     if !self.cut[k] {
                         continue;
                     }
-                    mine &= self.grid.owner_along(k, wrapped, lengths[k]) == me[k];
+                    let here = self.grid.owner_along(k, wrapped, lengths[k]) == me[k];
+                    mine &= here;
                     // The one image (if any) that lies in the local box [0, W).
                     let at = [0.0, lengths[k], -lengths[k]]
                         .into_iter()
@@ -1243,12 +1279,18 @@ impl<'c> Decomposed<'c> {
                         Some(shift) => image[k] -= (shift / lengths[k]).round() as i32,
                         None => inside = false,
                     }
+                    if Some(k) == self.half && !here {
+                        // A ghost layer along the half axis: the upper one (kept) or the lower.
+                        let upper = at.is_some_and(|shift| wrapped + shift - self.origin[k] >= 0.5 * local[k]);
+                        beyond = upper;
+                        inside &= upper;
+                    }
                 }
                 let bead = LocalBead { index: 0, body, member, image };
                 if mine {
                     owned.push(bead);
                 } else if inside {
-                    ghosts.push(bead);
+                    ghosts.push((bead, beyond));
                 }
             }
         }
@@ -1368,7 +1410,9 @@ impl<'c> Decomposed<'c> {
             let pd = self.grid.dims[axis];
             let here = self.grid.lower_edge(axis, me[axis], lengths[axis]);
             let candidates = self.particles.len();
-            for up in [false, true] {
+            // Along the half axis only the pass that receives the upper neighbour's lower layer.
+            let directions: &[bool] = if Some(axis) == self.half { &[false] } else { &[false, true] };
+            for &up in directions {
                 let to = self.grid.neighbour(rank, axis, up);
                 let from = self.grid.neighbour(rank, axis, !up);
                 let c = if up { (me[axis] + 1) % pd } else { (me[axis] + pd - 1) % pd };
@@ -1504,6 +1548,20 @@ impl<'c> Decomposed<'c> {
                 }
             }
         }
+    }
+}
+
+/// Whether this rank computes the pair or bond of storage indices `i` and `j`: never for two
+/// ghosts; always for two owned particles, or an owned particle and a ghost `beyond` the upper
+/// face along the half axis (whose owner does not hold this rank's particles); else, for a
+/// ghost of a neighbour across another face (which holds the owned one as a ghost too), when
+/// the owned one has the lower tag.
+fn keeps(n_owned: usize, tag: &[u32], beyond: &[bool], i: usize, j: usize) -> bool {
+    match (i >= n_owned, j >= n_owned) {
+        (false, false) => true,
+        (true, true) => false,
+        (false, true) => beyond[j] || tag[i] < tag[j],
+        (true, false) => beyond[i] || tag[j] < tag[i],
     }
 }
 

@@ -31,8 +31,8 @@ impl RankGrid {
     }
 
     /// The grid of `n` ranks over a box of edges `lengths` that needs the fewest ghosts: the
-    /// least volume within `ghost` of a domain along its cut axes (edges and corners
-    /// included; an uncut axis needs none), among the grids whose cut axes give domains at
+    /// least volume within `ghost` of a domain along its cut axes (on one side only along the
+    /// last cut axis; edges and corners included; an uncut axis needs none), among the grids whose cut axes give domains at
     /// least 2 `ghost` wide (so that a particle is a ghost of a neighbour at most once per
     /// axis). Ties go to the grid that cuts z most, then y. With `keep_x`, x is not cut (the
     /// flow direction under Lees–Edwards shear).
@@ -84,11 +84,17 @@ impl RankGrid {
         Ok(())
     }
 
-    /// The ghost region's volume (within `ghost` of the domain along cut axes), summed over
-    /// ranks.
+    /// The ghost region's volume (within `ghost` of the domain along cut axes, on the upper
+    /// side only along the last cut axis: the half shell of [`crate::domain::Decomposed`]),
+    /// summed over ranks.
     pub fn ghost_volume(&self, lengths: [f64; 3], ghost: f64) -> f64 {
         let w: [f64; 3] = std::array::from_fn(|k| lengths[k] / self.dims[k] as f64);
-        let pad = |k: usize| if self.dims[k] > 1 { 2.0 * ghost } else { 0.0 };
+        let half = (0..3).rev().find(|&k| self.dims[k] > 1);
+        let pad = |k: usize| match self.dims[k] {
+            1 => 0.0,
+            _ if Some(k) == half => ghost,
+            _ => 2.0 * ghost,
+        };
         let padded: f64 = (0..3).map(|k| w[k] + pad(k)).product();
         (padded - w.iter().product::<f64>()) * self.ranks() as f64
     }
@@ -171,14 +177,16 @@ mod tests {
         assert_eq!(RankGrid::choose(1, [40.0; 3], g, false).unwrap().dims, [1, 1, 1]);
         // Two ranks in a cube: one cut, along z by the tie rule.
         assert_eq!(RankGrid::choose(2, [40.0; 3], g, false).unwrap().dims, [1, 1, 2]);
-        // Eight ranks in a cube: two cut axes need fewer ghosts than three (an uncut axis has
-        // none); sixty-four: all three.
-        assert_eq!(RankGrid::choose(8, [40.0; 3], g, false).unwrap().dims, [1, 2, 4]);
+        // Eight ranks in a cube: slabs, each with one ghost layer (the half shell), need fewer
+        // ghosts than pencils (2 + 1 layers) or bricks; sixty-four in a cube of 45: three cut
+        // axes (2x4x8 ties with 4x4x4, and cuts z most).
+        assert_eq!(RankGrid::choose(8, [40.0; 3], g, false).unwrap().dims, [1, 1, 8]);
         // A long box is cut along its long axis.
         assert_eq!(RankGrid::choose(4, [10.0, 10.0, 80.0], g, false).unwrap().dims, [1, 1, 4]);
-        assert_eq!(RankGrid::choose(64, [45.0; 3], g, false).unwrap().dims, [4, 4, 4]);
+        assert_eq!(RankGrid::choose(64, [45.0; 3], g, false).unwrap().dims, [2, 4, 8]);
         // Under shear x stays whole.
-        assert_eq!(RankGrid::choose(8, [40.0; 3], g, true).unwrap().dims, [1, 2, 4]);
+        assert_eq!(RankGrid::choose(8, [80.0, 40.0, 40.0], g, false).unwrap().dims, [8, 1, 1]);
+        assert_eq!(RankGrid::choose(8, [80.0, 40.0, 40.0], g, true).unwrap().dims, [1, 1, 8]);
         assert_eq!(RankGrid::choose(4, [80.0, 10.0, 10.0], g, true).unwrap().dims, [1, 2, 2]);
         // Domains too thin for the ghosts are never chosen, and too many ranks are refused.
         let e = RankGrid::choose(3, [6.0, 6.0, 6.0], g, false).unwrap_err().to_string();
