@@ -429,7 +429,7 @@ fn ghosts_are_a_half_shell() {
             let d = Decomposed::new(comm, &sys, dpd.clone(), settings(1), Some(rg), step).unwrap();
             (d.owned(), d.ghosts())
         });
-        let half = (0..3).rev().find(|&k| rg.dims[k] > 1).unwrap();
+        let half = rg.half_axis().unwrap();
         let mut all_ghosts = 0;
         for (rank, &(owned, ghosts)) in counts.iter().enumerate() {
             let c = rg.coords(rank);

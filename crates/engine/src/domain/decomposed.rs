@@ -125,9 +125,6 @@ pub struct Decomposed<'c> {
     /// Global position = local position + origin.
     origin: [f64; 3],
     cut: [bool; 3],
-    /// The last cut axis (none when nothing is cut), along which ghosts come from the upper
-    /// neighbour only (the half shell; see the module docs).
-    half: Option<usize>,
     ghost: f64,
     types: Vec<ParticleType>,
     inv_mass: Vec<f64>,
@@ -144,7 +141,7 @@ pub struct Decomposed<'c> {
     settings: Settings,
     /// Every bond of the system (each rank holds them all).
     bonds: Bonds,
-    /// The bonds this rank computes: those it keeps ([`Self::keeps`]).
+    /// The bonds this rank computes: those it keeps ([`keeps`]).
     local_bonds: Bonds,
     /// Every rigid body (each rank integrates them all, from forces summed over the ranks).
     bodies: Vec<RigidBody>,
@@ -361,7 +358,6 @@ impl<'c> Decomposed<'c> {
             local,
             origin,
             cut,
-            half: (0..3).rev().find(|&k| cut[k]),
             ghost,
             types: system.types.clone(),
             inv_mass: system.types.iter().map(|t| 1.0 / t.mass).collect(),
@@ -1104,7 +1100,8 @@ impl<'c> Decomposed<'c> {
         self.make_ghosts();
         self.beyond.clear();
         self.beyond.resize(self.particles.len(), false);
-        for pass in self.passes.iter().filter(|p| Some(p.axis) == self.half) {
+        let half = self.grid.half_axis();
+        for pass in self.passes.iter().filter(|p| Some(p.axis) == half) {
             self.beyond[pass.recv.clone()].fill(true);
         }
         self.beyond.extend(ghost_beads.iter().map(|&(_, beyond)| beyond));
@@ -1279,7 +1276,7 @@ impl<'c> Decomposed<'c> {
                         Some(shift) => image[k] -= (shift / lengths[k]).round() as i32,
                         None => inside = false,
                     }
-                    if Some(k) == self.half && !here {
+                    if Some(k) == self.grid.half_axis() && !here {
                         // A ghost layer along the half axis: the upper one (kept) or the lower.
                         let upper = at.is_some_and(|shift| wrapped + shift - self.origin[k] >= 0.5 * local[k]);
                         beyond = upper;
@@ -1411,7 +1408,7 @@ impl<'c> Decomposed<'c> {
             let here = self.grid.lower_edge(axis, me[axis], lengths[axis]);
             let candidates = self.particles.len();
             // Along the half axis only the pass that receives the upper neighbour's lower layer.
-            let directions: &[bool] = if Some(axis) == self.half { &[false] } else { &[false, true] };
+            let directions: &[bool] = if Some(axis) == self.grid.half_axis() { &[false] } else { &[false, true] };
             for &up in directions {
                 let to = self.grid.neighbour(rank, axis, up);
                 let from = self.grid.neighbour(rank, axis, !up);

@@ -32,8 +32,8 @@ impl RankGrid {
 
     /// The grid of `n` ranks over a box of edges `lengths` that needs the fewest ghosts: the
     /// least volume within `ghost` of a domain along its cut axes (on one side only along the
-    /// last cut axis; edges and corners included; an uncut axis needs none), among the grids whose cut axes give domains at
-    /// least 2 `ghost` wide (so that a particle is a ghost of a neighbour at most once per
+    /// last cut axis; edges and corners included; an uncut axis needs none), among the grids
+    /// whose cut axes give domains at least 2 `ghost` wide (so that a particle is a ghost of a neighbour at most once per
     /// axis). Ties go to the grid that cuts z most, then y. With `keep_x`, x is not cut (the
     /// flow direction under Lees–Edwards shear).
     pub fn choose(n: usize, lengths: [f64; 3], ghost: f64, keep_x: bool) -> Result<Self, EngineError> {
@@ -89,14 +89,19 @@ impl RankGrid {
     /// summed over ranks.
     pub fn ghost_volume(&self, lengths: [f64; 3], ghost: f64) -> f64 {
         let w: [f64; 3] = std::array::from_fn(|k| lengths[k] / self.dims[k] as f64);
-        let half = (0..3).rev().find(|&k| self.dims[k] > 1);
         let pad = |k: usize| match self.dims[k] {
             1 => 0.0,
-            _ if Some(k) == half => ghost,
+            _ if Some(k) == self.half_axis() => ghost,
             _ => 2.0 * ghost,
         };
         let padded: f64 = (0..3).map(|k| w[k] + pad(k)).product();
         (padded - w.iter().product::<f64>()) * self.ranks() as f64
+    }
+
+    /// The last cut axis (none when nothing is cut): the half axis, along which a rank takes
+    /// ghosts from its upper neighbour only ([`crate::domain::Decomposed`]).
+    pub fn half_axis(&self) -> Option<usize> {
+        (0..3).rev().find(|&k| self.dims[k] > 1)
     }
 
     /// Grid coordinates of `rank`.
