@@ -33,7 +33,7 @@ out=$(mpirun --oversubscribe -np 2 target/mpi/release/biofilm bench biofilm --st
 echo "$out" | grep -q '"kinetics_fraction"' || { echo "the biofilm bench under mpirun ran no kinetics: $out"; exit 1; }
 # `biofilm run` under mpirun writes what one process writes: the same samples of N_pp and N_pb
 # and the same crosslink events (T and P agree to the last printed digit or so: the forces are
-# summed in another order; crates/model/tests/run_on_ranks.rs checks them).
+# summed in another order; crates/model/tests/integration/run_on_ranks.rs checks them).
 bin=target/mpi/release/biofilm
 runs=$(mktemp -d)
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/one" --quiet > /dev/null

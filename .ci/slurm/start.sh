@@ -3,7 +3,7 @@
 # slurm-wlm and munge if missing, creates the munge key if missing, starts munged, writes
 # /etc/slurm/slurm.conf from slurm.conf.in for this host, starts slurmctld and slurmd, and waits
 # until the node is up. Idempotent: what already runs with this configuration is left alone.
-# Used by .ci/run for crates/cli/tests/slurm.rs; stop it again with .ci/slurm/stop.sh.
+# Used by .ci/run for crates/cli/tests/integration/slurm.rs; stop it again with .ci/slurm/stop.sh.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 wait_s="${SLURM_START_WAIT_S:-60}"

@@ -4,7 +4,7 @@
 //! abort, or a hang) is a bug.
 //!
 //! `fuzz_targets/<name>.rs` call these under libFuzzer (nightly, `cargo fuzz`), and the stable
-//! test `crates/model/tests/fuzz_corpus.rs` includes this file and replays `corpus/<name>/` and
+//! test `crates/model/tests/integration/fuzz_corpus.rs` includes this file and replays `corpus/<name>/` and
 //! `regressions/<name>/` through them, so CI checks the corpus without nightly.
 //!
 //! Work that would only be slow (building systems of many beads, fitting large tables) is

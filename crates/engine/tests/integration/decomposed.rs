@@ -14,7 +14,7 @@
 //! - What is not decomposed (a lagged dissipative velocity, λ ≠ ½) is refused with an error
 //!   naming the setting; the Shardlow sweeps and bond substeps are in `decomposed_integrators.rs`.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;

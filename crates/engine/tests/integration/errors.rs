@@ -1,8 +1,6 @@
 //! Bad input is refused with a message that names the field and what is allowed; a blow-up
 //! stops the run with the step and the particle.
 
-mod common;
-
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::{BondType, DpdForce, EngineError, ParticleType, PeriodicBox, Settings, Simulation, System};
 

@@ -1,7 +1,7 @@
 //! A run killed after a checkpoint (and after writing more output past it) and resumed writes
 //! exactly what an uninterrupted run writes.
 
-mod common;
+use crate::common;
 
 use biofilm_model::config::Config;
 use biofilm_model::runner;

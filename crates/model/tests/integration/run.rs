@@ -2,7 +2,7 @@
 //! no solvent or polymer inside the bacteria, and bit-identical runs on 1 and 2 threads with
 //! either integrator.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::Integrator;
 use biofilm_model::biofilm::Biofilm;

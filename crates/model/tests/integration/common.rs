@@ -1,5 +1,4 @@
 //! Helpers shared by the model's integration tests.
-#![allow(dead_code)] // each test binary uses a part of these helpers
 
 use biofilm_engine::rigid::rotation_matrix;
 use biofilm_model::biofilm::Biofilm;

@@ -6,7 +6,7 @@
 //!
 //! Needs a running cluster whose nodes see this machine's files (CI starts a one-node cluster on
 //! localhost with `.ci/slurm/start.sh`), hence ignored by default:
-//! `cargo test --release -p biofilm-cli --test slurm -- --ignored`.
+//! `cargo test --release -p biofilm-cli --test integration slurm:: -- --ignored`.
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -10,7 +10,7 @@
 //!   their errors of the dt = 0.005 run; and the shear viscosity from the stress tensor (the
 //!   sweep's impulses carry the thermostat's stress) at dt = 0.02.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::thermo::total_momentum;
@@ -237,7 +237,7 @@ fn the_fluid_keeps_its_temperature_to_dt_0_04_and_its_structure_and_diffusion_to
 
 /// The table behind the issue notes: ⟨T⟩, ⟨P⟩, D and the g(r) core bin (0.25–0.30 rc) of the
 /// reference fluid against dt for the three integrators, 100 τ0 each. A measurement, not a check:
-/// `cargo test --release -p biofilm-engine --test shardlow dt_scan -- --ignored --nocapture`.
+/// `cargo test --release -p biofilm-engine --test integration shardlow::dt_scan -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn dt_scan() {

@@ -1,7 +1,7 @@
 //! Harmonic bonds: the canonical distribution of a bond in a thermostatted bath, and
 //! consistent bookkeeping while bonds are added and removed during a run.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::thermo::total_momentum;

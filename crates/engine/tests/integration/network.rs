@@ -3,8 +3,6 @@
 //! strands; with reversible crosslinks (finite lifetime τ_x) the plateau gives way to flow at
 //! frequencies below 1/τ_x.
 
-mod common;
-
 use biofilm_analysis::rheology::{CycleModuli, cycle_moduli};
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;

@@ -5,12 +5,12 @@
 //! unchanged and the crosslink count equal to the events' running balance — and the mean
 //! reported temperature at kBT. `soak_default_biofilm_briefly` runs 2 000 steps (80 τ0) in the suite;
 //! `soak_default_biofilm` (ignored) runs 10^6 (`BIOFILM_SOAK_STEPS` changes that):
-//! `cargo test --release -p biofilm-model --test soak -- --ignored --nocapture`. It fails today:
+//! `cargo test --release -p biofilm-model --test integration soak:: -- --ignored --nocapture`. It fails today:
 //! the shells leak slowly (README, "Known problem"). `BIOFILM_SOAK_COUNT_LEAKS=1` counts the
 //! beads inside the bacteria instead of stopping at the first, to check every other invariant
 //! over the whole run and measure the leak.
 
-mod common;
+use crate::common;
 
 use anyhow::{Result, bail};
 use biofilm_analysis::stats::estimate_from;

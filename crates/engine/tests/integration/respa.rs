@@ -10,7 +10,7 @@
 //! - The same with `shardlow-midpoint`, whose substeps run half on each side of its sweep: the
 //!   stiff chains at dt = 0.04 with 8 substeps at their dt = 0.005 width.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::{EngineError, Integrator, Settings, Simulation};

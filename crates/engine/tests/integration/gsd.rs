@@ -2,7 +2,7 @@
 //! can be continued, a writer killed mid-frame leaves every earlier frame readable, and
 //! malformed files give errors, never panics.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::gsd::{GsdReader, GsdWriter};
 use biofilm_engine::setup::FluidSpec;

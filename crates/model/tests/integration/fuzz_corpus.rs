@@ -4,7 +4,7 @@
 //! nightly or libFuzzer. The entry points are the fuzz crate's own (`fuzz/src/lib.rs`),
 //! included here as a module.
 
-#[path = "../../../fuzz/src/lib.rs"]
+#[path = "../../../../fuzz/src/lib.rs"]
 mod fuzz;
 
 use std::fs;

@@ -3,7 +3,7 @@
 //! offending field named; a simulation restored from its state continues bit for bit like the
 //! one never stopped, unsheared, sheared and with a shear switched on live.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::simulation::Shear;
 use biofilm_engine::{Bond, NO_BODY, Settings, Simulation, SimulationState, System, SystemState};

@@ -8,7 +8,7 @@
 //! which doubles it about every 0.2 τ0 here); one event applied differently would show as a
 //! difference of order 0.01–1.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::domain::{Comm, ThreadComm};
 use biofilm_model::biofilm::Biofilm;

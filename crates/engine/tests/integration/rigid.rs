@@ -2,7 +2,7 @@
 //! O(dt²); a body in a conservative fluid conserves the total energy to O(dt²); in a DPD bath
 //! the bodies' translational and rotational temperatures equal the bath's.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::setup::{FluidSpec, spherocylinder_shell};
 use biofilm_engine::{DpdForce, ParticleType, PeriodicBox, Settings, Simulation, System};

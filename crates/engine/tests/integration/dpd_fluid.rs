@@ -11,7 +11,7 @@
 //! LAMMPS `temp` uses 3N − 3 degrees of freedom, as we do; its `press` includes the
 //! conservative, dissipative and random pair virial, as our total does.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::{Settings, Simulation};
 

@@ -2,7 +2,7 @@
 //! bonds (with bonded pairs excluded from the pair force, bonds added and removed mid-run) and
 //! rigid bodies.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::Simulation;
 use biofilm_engine::thermo::total_momentum;

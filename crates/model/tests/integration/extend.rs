@@ -3,7 +3,7 @@
 //! start: its old end (12 τ0) is a multiple of `run.checkpoint_every`, a step at which the longer
 //! run checkpoints (and so re-sorts) too, and a finished run ends with a checkpoint of that step.
 
-mod common;
+use crate::common;
 
 use biofilm_model::config::Config;
 use biofilm_model::runner;

@@ -3,7 +3,7 @@
 //! neighbour list never misses a pair while the images slide, and runs are bit-identical on
 //! one and two threads.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::simulation::Shear;
 use biofilm_engine::thermo::total_momentum;

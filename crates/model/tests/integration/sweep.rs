@@ -1,14 +1,14 @@
 //! A sweep killed mid-way (one point finished, the other's runs stopped part-way) and rerun ends
 //! with the same results tables as a sweep that ran without a break.
 
-mod common;
+use crate::common;
 
 use biofilm_model::sweep::{self, RunOptions, Sweep, SweepEvent};
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use common::SMALL_SWEEP as SPEC;
+use crate::common::SMALL_SWEEP as SPEC;
 
 fn fresh(name: &str) -> PathBuf {
     common::fresh(&format!("sweep-test-{name}"))

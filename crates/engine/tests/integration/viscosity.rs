@@ -3,7 +3,7 @@
 //! oscillatory shear (η = G″/ω, with G′ ≈ 0), and Green–Kubo in equilibrium
 //! (η = V/kBT ∫ ⟨σ_ab(0) σ_ab(t)⟩ dt over the three off-diagonal components).
 
-mod common;
+use crate::common;
 
 use biofilm_analysis::rheology::{MultiTau, cycle_moduli, integral, moduli_from_relaxation};
 use biofilm_engine::simulation::Shear;

@@ -1,13 +1,11 @@
 //! Helpers shared by the engine's integration tests.
-#![allow(dead_code)]
 
 use biofilm_engine::setup::FluidSpec;
-#[allow(unused_imports)]
+
 pub use biofilm_engine::setup::{add_shells, bond_to_nearest_free};
 use biofilm_engine::thermo::total_momentum;
 use biofilm_engine::{DpdForce, Particles, Settings, Simulation, SimulationState, System};
 
-#[allow(unused_imports)]
 pub use biofilm_analysis::stats::block_mean_err;
 
 /// The reference solvent (ρ = 3, A = 25, γ = 4.5) in a cubic box of edge `l`.

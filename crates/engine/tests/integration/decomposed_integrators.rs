@@ -21,7 +21,7 @@
 //! - Under Lees–Edwards shear with z cut (the ghosts across the sheared boundary carry the
 //!   flow), the midpoint sweep's T and shear stress within errors of one process over 200 τ0.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;

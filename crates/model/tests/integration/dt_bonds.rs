@@ -1,7 +1,7 @@
 //! The bonds against the time step: the crosslink-length distribution, N_pp and N_pb of the
 //! default biofilm at K_CL = 300, and the backbone-length distribution, for the integrators at
 //! several dt, with and without bond substeps. A measurement for issue 13, not a check:
-//! `cargo test --release -p biofilm-model --test dt_bonds -- --ignored --nocapture`
+//! `cargo test --release -p biofilm-model --test integration dt_bonds:: -- --ignored --nocapture`
 //! (`DT_BONDS_SUBSTEPS_ONLY=1`: only the rows with substeps; `DT_BONDS_MIDPOINT_ONLY=1`: only
 //! those of `shardlow-midpoint`).
 //!

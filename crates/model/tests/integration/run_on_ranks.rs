@@ -9,7 +9,7 @@
 //! round the other way); a trajectory of as many bytes (the same frames and bonds). The other
 //! ranks write nothing and return no summary.
 
-mod common;
+use crate::common;
 
 use biofilm_engine::domain::{Comm, ThreadComm};
 use biofilm_model::config::Config;

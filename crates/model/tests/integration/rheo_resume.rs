@@ -2,7 +2,7 @@
 //! rerun on the same directory finishes with exactly the tables of a measurement never
 //! interrupted; a different measurement in that directory is refused.
 
-mod common;
+use crate::common;
 
 use biofilm_model::config::Config;
 use biofilm_model::rheo::{self, Mode, Protocol};

@@ -1,0 +1,11 @@
+//! The command line's integration tests, one binary for all (one link, and one pool of test
+//! threads). Each module is one subject; `cargo test --release -p biofilm-cli --test
+//! integration <module>::` runs one.
+
+mod analyze;
+mod analyze_sweep;
+mod faults;
+mod fit;
+mod slurm;
+mod slurm_emit;
+mod user_errors;
