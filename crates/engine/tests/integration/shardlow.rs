@@ -15,6 +15,7 @@ use crate::common;
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::thermo::total_momentum;
 use biofilm_engine::{DpdForce, EngineError, Integrator, ParticleType, Settings, Simulation, System};
+use std::sync::OnceLock;
 
 /// A polymer solution with two rigid shells of their own type `B`: every interaction at once.
 fn mixed(l: f64, seed: u64) -> (System, DpdForce) {
@@ -197,13 +198,20 @@ fn fluid(integrator: Integrator, dt: f64, time: f64, seed: u64) -> Fluid {
     Fluid { t: common::block_mean_err(&t, 20), p: common::block_mean_err(&p, 20), g, d: mean_err(&slopes) }
 }
 
+/// The small-step reference both fluid checks compare with (`shardlow` at dt = 0.005, 100 τ0,
+/// seed 21), run once for the test binary: it is the longest run of the two.
+fn fine_fluid() -> &'static Fluid {
+    static FINE: OnceLock<Fluid> = OnceLock::new();
+    FINE.get_or_init(|| fluid(Integrator::Shardlow, 0.005, 100.0, 21))
+}
+
 #[test]
 fn the_fluid_keeps_its_temperature_to_dt_0_04_and_its_structure_and_diffusion_to_dt_0_02() {
-    let fine = fluid(Integrator::Shardlow, 0.005, 100.0, 21);
+    let fine = fine_fluid();
     let mid = fluid(Integrator::Shardlow, 0.02, 100.0, 24);
     let coarse = fluid(Integrator::Shardlow, 0.04, 300.0, 22);
     let vv = fluid(Integrator::VelocityVerlet, 0.04, 100.0, 23);
-    for (name, f) in [("dt 0.005", &fine), ("dt 0.02", &mid), ("dt 0.04", &coarse), ("velocity Verlet dt 0.04", &vv)] {
+    for (name, f) in [("dt 0.005", fine), ("dt 0.02", &mid), ("dt 0.04", &coarse), ("velocity Verlet dt 0.04", &vv)] {
         eprintln!("{name}: T {:?}, P {:?}, D {:?}", f.t, f.p, f.d);
     }
     // The bar at dt = 0.04: T within 1 % of kBT, P within 1 % of its dt → 0 value.
@@ -322,7 +330,7 @@ fn midpoint_without_a_thermostat_is_velocity_verlet() {
 /// on-step velocities' T would be 0.979, 2 % low.)
 #[test]
 fn the_midpoint_sweep_keeps_structure_diffusion_and_pressure_at_dt_0_04() {
-    let fine = fluid(Integrator::Shardlow, 0.005, 100.0, 21);
+    let fine = fine_fluid();
     let coarse = fluid(Integrator::ShardlowMidpoint, 0.04, 300.0, 25);
     eprintln!("dt 0.005: T {:?}, P {:?}, D {:?}", fine.t, fine.p, fine.d);
     eprintln!("midpoint dt 0.04: T {:?}, P {:?}, D {:?}", coarse.t, coarse.p, coarse.d);
@@ -349,11 +357,18 @@ fn the_midpoint_sweep_keeps_structure_diffusion_and_pressure_at_dt_0_04() {
 /// out 0.808, the kinetic part short by γ̇ (dt/2) ρ kBT = 0.06.
 #[test]
 fn the_midpoint_sweep_gives_the_viscosity_at_dt_0_04() {
-    let reference = steady_viscosity(Integrator::VelocityVerlet, 0.005, 41);
+    let reference = reference_viscosity();
     let midpoint = steady_viscosity(Integrator::ShardlowMidpoint, 0.04, 43);
     eprintln!("η: velocity Verlet dt 0.005 {reference:?}, shardlow-midpoint dt 0.04 {midpoint:?}");
     let z = (midpoint.0 - reference.0) / (midpoint.1.powi(2) + reference.1.powi(2)).sqrt();
     assert!(z.abs() < 4.0, "η with the midpoint sweep {midpoint:?} against {reference:?} (z = {z:.1})");
+}
+
+/// The viscosity both sweep checks compare with (velocity Verlet at dt = 0.005, seed 41), run
+/// once for the test binary.
+fn reference_viscosity() -> (f64, f64) {
+    static REFERENCE: OnceLock<(f64, f64)> = OnceLock::new();
+    *REFERENCE.get_or_init(|| steady_viscosity(Integrator::VelocityVerlet, 0.005, 41))
 }
 
 /// η = ⟨σ_xz⟩/γ̇ of the reference fluid under steady Lees–Edwards shear (box 8, γ̇ = 1) over
@@ -381,7 +396,7 @@ fn steady_viscosity(integrator: Integrator, dt: f64, seed: u64) -> (f64, f64) {
 /// missing: some 10σ. Measured: 0.878 ± 0.006 against 0.864 ± 0.015.)
 #[test]
 fn the_sweeps_stress_gives_the_viscosity() {
-    let reference = steady_viscosity(Integrator::VelocityVerlet, 0.005, 41);
+    let reference = reference_viscosity();
     let swept = steady_viscosity(Integrator::Shardlow, 0.02, 42);
     eprintln!("η: velocity Verlet dt 0.005 {reference:?}, shardlow dt 0.02 {swept:?}");
     let z = (swept.0 - reference.0) / (swept.1.powi(2) + reference.1.powi(2)).sqrt();
