@@ -1,20 +1,22 @@
 #!/usr/bin/env bash
 # The MPI build and its checks: installs Open MPI from Debian (libopenmpi-dev and libclang-dev
-# to build rsmpi, openmpi-bin for mpirun), builds with `--features mpi` in its own target
-# directory (so the default build is not rebuilt; `.ci/run`'s clippy covers the feature), and
-# runs the domain decomposition's checks under mpirun on 1, 2, 3 and 4 ranks (oversubscribing
-# the cores): solvent, polymer, rigid rods, rods under shear, a state moved between rank
-# counts; then the CLI's bench, and `biofilm run` on 2 ranks and killed on 2 and resumed on 3
-# against the same run in one process.
+# to build rsmpi, openmpi-bin for mpirun), builds with `--features mpi` in the default target
+# directory (the third-party crates built for the tests are reused: only rsmpi and our own
+# crates are compiled again), copies the two programs to target/mpi-bin (the next plain build
+# puts its own `biofilm` back in target/release), and runs the domain decomposition's checks
+# under mpirun on 1, 2, 3 and 4 ranks (oversubscribing the cores): solvent, polymer, rigid rods,
+# rods under shear, a state moved between rank counts; then the CLI's bench, and `biofilm run`
+# on 2 ranks and killed on 2 and resumed on 3 against the same run in one process.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bash .ci/mpi/install.sh
-export CARGO_TARGET_DIR=target/mpi
 # Open MPI refuses to start as root without these (CI runs as root).
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 cargo build --release -p biofilm-engine --features mpi --example mpi_check
 cargo build --release -p biofilm-cli --features mpi
-check=target/mpi/release/examples/mpi_check
+mkdir -p target/mpi-bin
+cp target/release/examples/mpi_check target/release/biofilm target/mpi-bin/
+check=target/mpi-bin/mpi_check
 for n in 1 2 3 4; do
     mpirun --oversubscribe -np "$n" "$check"
 done
@@ -27,14 +29,14 @@ for n in 2 3 1; do
     mpirun --oversubscribe -np "$n" "$check" --resume "$state"
 done
 # The CLI under mpirun: rank 0 prints one JSON object.
-out=$(mpirun --oversubscribe -np 2 target/mpi/release/biofilm bench polymer --box 12 --steps 50 --warmup 10)
+out=$(mpirun --oversubscribe -np 2 target/mpi-bin/biofilm bench polymer --box 12 --steps 50 --warmup 10)
 echo "$out" | grep -q '"ranks": 2' || { echo "bench under mpirun did not report 2 ranks: $out"; exit 1; }
-out=$(mpirun --oversubscribe -np 2 target/mpi/release/biofilm bench biofilm --steps 250 --warmup 5)
+out=$(mpirun --oversubscribe -np 2 target/mpi-bin/biofilm bench biofilm --steps 250 --warmup 5)
 echo "$out" | grep -q '"kinetics_fraction"' || { echo "the biofilm bench under mpirun ran no kinetics: $out"; exit 1; }
 # `biofilm run` under mpirun writes what one process writes: the same samples of N_pp and N_pb
 # and the same crosslink events (T and P agree to the last printed digit or so: the forces are
 # summed in another order; crates/model/tests/integration/run_on_ranks.rs checks them).
-bin=target/mpi/release/biofilm
+bin=target/mpi-bin/biofilm
 runs=$(mktemp -d)
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/one" --quiet > /dev/null
 mpirun --oversubscribe -np 2 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/two" --quiet > /dev/null

@@ -6,7 +6,7 @@
 # emitted with --tasks-per-point 2 runs each replica on 2 ranks.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-bin="$(pwd)/target/mpi/release/biofilm"
+bin="$(pwd)/target/mpi-bin/biofilm"
 runs=$(mktemp -d -p "$(pwd)/target")
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/one" --quiet > /dev/null
 "$bin" run .ci/mpi/small-biofilm.toml --out "$runs/slurm" --emit-slurm --tasks 2
