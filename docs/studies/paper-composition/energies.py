@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""The binding-energy scan at the paper's composition (issue 14, item 4; the paper's Fig. 3).
+
+Reads the Fig. 3 sweep's points (FIG3/points.csv: E_e,pp = E_e,pb = 2, 6 and E_e,pp = 4 with
+E_e,pb = 2, 6) and, for E_e,pp = E_e,pb = 4, the Fig. 2 sweep's K_CL = 30 harmonic points at the
+same r (FIG2/points.csv: the same keys, other seeds). Only points whose replicas all finished
+are used. It prints, in markdown:
+
+1. x(r) for every energy pair (replica mean ± the error of their scatter, steady replicas).
+2. The paper's claim that a common E_e cancels from x(r): at each r, the points with
+   E_e,pp = E_e,pb are compared by χ² about their weighted mean (n − 1 degrees of freedom) with
+   its p-value; and the largest pairwise difference in units of its error.
+3. The crossover r* (x = 1/2) of each energy pair, interpolated linearly in r between the two
+   points that bracket it (none when x stays on one side of 1/2).
+4. One two-channel fit over every point (`biofilm fit two-channel`, whose weights w = exp(E_e)
+   carry the energies, so α, β and r0 are shared), and the r* it predicts for each energy pair
+   from (r0 − r*)^α / r*^β = exp(E_e,pb − E_e,pp), with its 95 % bootstrap interval. The table,
+   the fit's JSON and its plot are written to FIG3/fits/.
+
+Standard library only. Usage: python3 energies.py FIG3 FIG2 [BIOFILM_BINARY]
+"""
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+
+
+def chi2_sf(x, k):
+    """P(χ²_k > x) for an integer number of degrees of freedom k ≥ 1."""
+    h = x / 2.0
+    if k % 2 == 0:
+        term, total = 1.0, 1.0
+        for i in range(1, k // 2):
+            term *= h / i
+            total += term
+        return math.exp(-h) * total
+    total = math.erfc(math.sqrt(h))
+    term = math.sqrt(h) / math.gamma(1.5)
+    for i in range((k - 1) // 2):
+        total += math.exp(-h) * term
+        term *= h / (i + 1.5)
+    return total
+
+
+def complete(rows):
+    """The points whose replicas all finished."""
+    full = max(int(r["replicas"] or 0) for r in rows)
+    return [r for r in rows if int(r["replicas"] or 0) == full]
+
+
+def point(r, source):
+    return {
+        "r": float(r["r"]),
+        "e_pp": float(r["e_pp"]),
+        "e_pb": float(r["e_pb"]),
+        "x": float(r["x"]),
+        "x_err": float(r["x_err"]),
+        "replicas": int(r["replicas"]),
+        "steady": int(r["steady_replicas"] or 0),
+        "source": source,
+    }
+
+
+def crossover(points):
+    """r where x crosses 1/2, interpolated linearly between the bracketing points, or None."""
+    pts = sorted(points, key=lambda p: p["r"])
+    for a, b in zip(pts, pts[1:]):
+        if (a["x"] - 0.5) * (b["x"] - 0.5) <= 0 and a["x"] != b["x"]:
+            return a["r"] + (0.5 - a["x"]) * (b["r"] - a["r"]) / (b["x"] - a["x"])
+    return None
+
+
+def main():
+    fig3, fig2 = sys.argv[1], sys.argv[2]
+    exe = sys.argv[3] if len(sys.argv) > 3 else "biofilm"
+    points = [point(r, "fig3") for r in complete(list(csv.DictReader(open(os.path.join(fig3, "points.csv")))))]
+    rs = sorted({p["r"] for p in points})
+    for r in complete(list(csv.DictReader(open(os.path.join(fig2, "points.csv"))))):
+        if float(r["k_cl"]) == 30 and r["bond"] == "harmonic" and float(r["r"]) in rs:
+            points.append(point(r, "fig2"))
+    pairs = sorted({(p["e_pp"], p["e_pb"]) for p in points}, key=lambda e: (e[0] != e[1], e))
+    at = {(p["e_pp"], p["e_pb"], p["r"]): p for p in points}
+
+    print("| E_e,pp | E_e,pb | " + " | ".join(f"x(r = {r:g})" for r in rs) + " | from |")
+    print("|---|---|" + "---|" * len(rs) + "---|")
+    for e in pairs:
+        cells = []
+        for r in rs:
+            p = at.get((e[0], e[1], r))
+            cells.append(f"{p['x']:.3f} ± {p['x_err']:.3f} ({p['steady']}/{p['replicas']})" if p else "–")
+        src = sorted({p["source"] for p in points if (p["e_pp"], p["e_pb"]) == e})
+        print(f"| {e[0]:g} | {e[1]:g} | " + " | ".join(cells) + f" | {', '.join(src)} |")
+
+    print()
+    print("| r | common E_e compared | weighted mean x | χ² (dof) | p | largest pairwise |z| |")
+    print("|---|---|---|---|---|---|")
+    for r in rs:
+        same = [at[(e[0], e[1], r)] for e in pairs if e[0] == e[1] and (e[0], e[1], r) in at]
+        if len(same) < 2:
+            continue
+        w = [1.0 / p["x_err"] ** 2 for p in same]
+        mean = sum(wi * p["x"] for wi, p in zip(w, same)) / sum(w)
+        chi2 = sum(((p["x"] - mean) / p["x_err"]) ** 2 for p in same)
+        zmax = max(
+            abs(a["x"] - b["x"]) / math.hypot(a["x_err"], b["x_err"])
+            for i, a in enumerate(same)
+            for b in same[i + 1 :]
+        )
+        names = ", ".join(f"{p['e_pp']:g}" for p in same)
+        print(f"| {r:g} | {names} | {mean:.3f} | {chi2:.1f} ({len(same) - 1}) | {chi2_sf(chi2, len(same) - 1):.2g} | {zmax:.1f} |")
+
+    fits = os.path.join(fig3, "fits")
+    os.makedirs(fits, exist_ok=True)
+    table = os.path.join(fits, "all-energies.csv")
+    with open(table, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["r", "x", "x_err", "e_pp", "e_pb"])
+        for p in sorted(points, key=lambda p: (p["e_pp"], p["e_pb"], p["r"])):
+            w.writerow([p["r"], p["x"], p["x_err"], p["e_pp"], p["e_pb"]])
+    run = subprocess.run(
+        [exe, "fit", "two-channel", table, "--bootstrap", "1000", "--plot", table.replace(".csv", ".svg")],
+        capture_output=True,
+        text=True,
+    )
+    fit = None
+    if run.returncode == 0:
+        with open(table.replace(".csv", ".json"), "w") as f:
+            f.write(run.stdout)
+        fit = json.loads(run.stdout)["fit"]
+    else:
+        why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+        print(f"\nThe joint fit was refused: {why}")
+
+    print()
+    header = "| E_e,pp | E_e,pb | r* (interpolated) |"
+    variants = ("r0_one", "free_r0") if fit else ()
+    for v in variants:
+        header += f" r* ({v} joint fit) |"
+    print(header)
+    print("|---|---|---|" + "---|" * len(variants))
+    for e in pairs:
+        rstar = crossover([p for p in points if (p["e_pp"], p["e_pb"]) == e])
+        row = f"| {e[0]:g} | {e[1]:g} | {rstar:.3f} |" if rstar is not None else f"| {e[0]:g} | {e[1]:g} | none in range |"
+        for v in variants:
+            c = next((c for c in fit[v]["crossovers"] if (c["e_pp"], c["e_pb"]) == e), None)
+            if c and c.get("r_star") is not None:
+                lo, hi = c["ci95_bootstrap"]
+                row += f" {c['r_star']:.3f} [{lo:.3f}, {hi:.3f}] |"
+            else:
+                row += " none |"
+        print(row)
+    if fit:
+        print()
+        print("| model | α | β | r0 | χ²/dof |")
+        print("|---|---|---|---|---|")
+        for v in variants:
+            cells = []
+            for name in ("alpha", "beta", "r0"):
+                q = next((q for q in fit[v]["parameters"] if q["name"] == name), None)
+                if q is None:
+                    cells.append("1")
+                else:
+                    lo, hi = q["ci95_profile"]
+                    cells.append(f"{q['value']:.2f} [{lo:.2f}, {hi:.2f}]")
+            cells.append(f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})")
+            print(f"| {v} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
