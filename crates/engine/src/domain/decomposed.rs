@@ -1249,6 +1249,7 @@ impl<'c> Decomposed<'c> {
         let lengths = self.global.lengths();
         let local = self.local.lengths();
         let me = self.grid.coords(self.comm.rank());
+        let half = self.grid.half_axis();
         let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
         for (body, b) in self.bodies.iter().enumerate() {
             for (member, (s, _)) in b.member_motion().into_iter().enumerate() {
@@ -1276,7 +1277,7 @@ impl<'c> Decomposed<'c> {
                         Some(shift) => image[k] -= (shift / lengths[k]).round() as i32,
                         None => inside = false,
                     }
-                    if Some(k) == self.grid.half_axis() && !here {
+                    if Some(k) == half && !here {
                         // A ghost layer along the half axis: the upper one (kept) or the lower.
                         let upper = at.is_some_and(|shift| wrapped + shift - self.origin[k] >= 0.5 * local[k]);
                         beyond = upper;

@@ -33,9 +33,9 @@ impl RankGrid {
     /// The grid of `n` ranks over a box of edges `lengths` that needs the fewest ghosts: the
     /// least volume within `ghost` of a domain along its cut axes (on one side only along the
     /// last cut axis; edges and corners included; an uncut axis needs none), among the grids
-    /// whose cut axes give domains at least 2 `ghost` wide (so that a particle is a ghost of a neighbour at most once per
-    /// axis). Ties go to the grid that cuts z most, then y. With `keep_x`, x is not cut (the
-    /// flow direction under Lees–Edwards shear).
+    /// whose cut axes give domains at least 2 `ghost` wide (so that a particle is a ghost of a
+    /// neighbour at most once per axis). Ties go to the grid that cuts z most, then y. With
+    /// `keep_x`, x is not cut (the flow direction under Lees–Edwards shear).
     pub fn choose(n: usize, lengths: [f64; 3], ghost: f64, keep_x: bool) -> Result<Self, EngineError> {
         let mut best: Option<(f64, Self)> = None;
         for px in (1..=n).filter(|p| n.is_multiple_of(*p) && (!keep_x || *p == 1)) {

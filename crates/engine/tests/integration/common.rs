@@ -1,12 +1,10 @@
 //! Helpers shared by the engine's integration tests.
 
+pub use biofilm_analysis::stats::block_mean_err;
 use biofilm_engine::setup::FluidSpec;
-
 pub use biofilm_engine::setup::{add_shells, bond_to_nearest_free};
 use biofilm_engine::thermo::total_momentum;
 use biofilm_engine::{DpdForce, Particles, Settings, Simulation, SimulationState, System};
-
-pub use biofilm_analysis::stats::block_mean_err;
 
 /// The reference solvent (ρ = 3, A = 25, γ = 4.5) in a cubic box of edge `l`.
 pub fn solvent(l: f64, dt: f64, threads: usize, seed: u64) -> Simulation {
