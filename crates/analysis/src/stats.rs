@@ -1,8 +1,10 @@
 //! Statistics of correlated time series: block averages, the statistical inefficiency
 //! (integrated autocorrelation time), autocorrelation-corrected standard errors, automatic
-//! detection of where the steady state begins, and aggregation over independent replicas.
+//! detection of where the steady state begins, aggregation over independent replicas, and a
+//! drift test over them.
 
 use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Mean of `x` and its standard error from `blocks` equal block averages (the tail that does not
 /// fill a block is dropped). The error is NaN when a block would be empty or `blocks < 2`.
@@ -203,6 +205,67 @@ pub fn combine_replicas(means: &[f64], stderrs: &[f64]) -> ReplicaEstimate {
     }
 }
 
+/// Fewest replicas for a [`drift_test`] verdict: with two, Student's t has one degree of freedom
+/// and its 2.5 % tail starts at |t| = 25, so the test would pass almost any drift.
+pub const MIN_DRIFT_REPLICAS: usize = 3;
+
+/// Family-wise false-alarm rate of [`steady_ensemble`]: an ensemble that is steady in every
+/// quantity tested is called drifting with at most this probability.
+pub const DRIFT_ALPHA: f64 = 0.05;
+
+/// Whether independent replicas of one measurement still drift, from each replica's change of a
+/// quantity over its production (the mean of the second half minus that of the first).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct DriftTest {
+    /// Mean change over the replicas.
+    pub mean: f64,
+    /// Its standard error from the replicas' scatter, s/√n (NaN with one replica).
+    pub stderr: f64,
+    /// Two-sided p-value of a zero mean change, Student's t with n − 1 degrees of freedom; NaN
+    /// with fewer than [`MIN_DRIFT_REPLICAS`] replicas.
+    pub p_value: f64,
+}
+
+impl DriftTest {
+    /// No test: every field NaN (a table written before the test existed).
+    pub const UNTESTED: DriftTest = DriftTest { mean: f64::NAN, stderr: f64::NAN, p_value: f64::NAN };
+}
+
+/// Student's t test of a zero mean over the replicas' `changes`. In a steady state each
+/// replica's change has mean zero whatever the series' correlation time, and the replicas are
+/// independent, so the test needs no autocorrelation estimate: it calls a steady ensemble
+/// drifting with probability α exactly (for normal changes, which half-means of long series
+/// are). A single run cannot make that distinction when its correlation time is a sizeable
+/// share of its length: slow fluctuations and a slow drift look alike. Zero scatter gives p = 1
+/// for a zero mean and p = 0 otherwise.
+pub fn drift_test(changes: &[f64]) -> DriftTest {
+    let n = changes.len();
+    let mean = changes.iter().sum::<f64>() / n.max(1) as f64;
+    if n < 2 {
+        return DriftTest { mean, stderr: f64::NAN, p_value: f64::NAN };
+    }
+    let s2 = changes.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let stderr = (s2 / n as f64).sqrt();
+    let p_value = if n < MIN_DRIFT_REPLICAS {
+        f64::NAN
+    } else if stderr == 0.0 {
+        if mean == 0.0 { 1.0 } else { 0.0 }
+    } else {
+        let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).expect("n − 1 ≥ 2 degrees of freedom");
+        2.0 * t.sf((mean / stderr).abs())
+    };
+    DriftTest { mean, stderr, p_value }
+}
+
+/// Whether an ensemble is steady in every one of `tests` (one per quantity): each p-value at
+/// least [`DRIFT_ALPHA`] divided by the number of tests (Bonferroni), so a steady ensemble fails
+/// with probability at most [`DRIFT_ALPHA`]. `None` when a test has no p-value (too few
+/// replicas).
+pub fn steady_ensemble(tests: &[DriftTest]) -> Option<bool> {
+    let level = DRIFT_ALPHA / tests.len() as f64;
+    tests.iter().map(|t| (!t.p_value.is_nan()).then_some(t.p_value >= level)).try_fold(true, |all, ok| Some(all && ok?))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -324,6 +387,65 @@ mod tests {
         // A stationary series keeps (almost) everything.
         let flat = estimate(&ar1(n, 0.7, 14));
         assert!(flat.t0_index <= n / 4, "stationary t0 {}", flat.t0_index);
+    }
+
+    /// Second-half mean minus first-half mean.
+    fn change(x: &[f64]) -> f64 {
+        let (a, b) = x.split_at(x.len() / 2);
+        b.iter().sum::<f64>() / b.len() as f64 - a.iter().sum::<f64>() / a.len() as f64
+    }
+
+    #[test]
+    fn drift_test_matches_students_t_by_hand() {
+        // Changes 1, 2, 3: mean 2, s = 1, t = 2√3 with 2 degrees of freedom, whose CDF is
+        // 1/2 + t/(2√(2 + t²)): p = 1 − 2√3/√14 = 0.0741799…
+        let d = drift_test(&[1.0, 2.0, 3.0]);
+        assert_eq!(d.mean, 2.0);
+        assert!((d.stderr - 1.0 / 3f64.sqrt()).abs() < 1e-15);
+        assert!((d.p_value - (1.0 - 2.0 * 3f64.sqrt() / 14f64.sqrt())).abs() < 1e-9, "p {}", d.p_value);
+        // Too few replicas for a verdict; zero scatter.
+        assert!(drift_test(&[1.0, 2.0]).p_value.is_nan());
+        assert!(drift_test(&[4.0]).stderr.is_nan());
+        assert_eq!(drift_test(&[0.0; 4]).p_value, 1.0);
+        assert_eq!(drift_test(&[0.5; 4]).p_value, 0.0);
+    }
+
+    #[test]
+    fn steady_ensemble_splits_alpha_over_its_tests() {
+        let with = |p: f64| DriftTest { mean: 0.0, stderr: 1.0, p_value: p };
+        assert_eq!(steady_ensemble(&[with(0.03), with(0.9)]), Some(true));
+        assert_eq!(steady_ensemble(&[with(0.02), with(0.9)]), Some(false));
+        assert_eq!(steady_ensemble(&[with(0.04)]), Some(false));
+        assert_eq!(steady_ensemble(&[with(f64::NAN), with(0.9)]), None);
+    }
+
+    #[test]
+    fn drift_test_has_its_size_on_steady_replicas_and_power_on_a_common_drift() {
+        // 2000 ensembles of four stationary AR(1) replicas as slow as the sweeps' crosslink counts
+        // (φ = 0.95, g = 39 samples, N = 500: about 13 effective samples a run). The rate of
+        // p < 0.05 must be 0.05 within 4 binomial errors (√(0.05·0.95/2000) = 0.0049).
+        let (n, phi) = (500, 0.95);
+        let ensemble = |k: u64, drift: f64| -> DriftTest {
+            let changes: Vec<f64> = (0..4)
+                .map(|r| {
+                    let mut x = ar1(n, phi, 10_000 + 4 * k + r);
+                    x.iter_mut().enumerate().for_each(|(t, v)| *v += drift * t as f64 / n as f64);
+                    change(&x)
+                })
+                .collect();
+            drift_test(&changes)
+        };
+        let rejected = |trials: u64, drift: f64| {
+            (0..trials).filter(|&k| ensemble(k, drift).p_value < 0.05).count() as f64 / trials as f64
+        };
+        let size = rejected(2000, 0.0);
+        assert!((size - 0.05).abs() < 4.0 * 0.0049, "size {size}");
+        // A common linear drift of 4σ over the run shifts the half-means by 2σ; a change's own
+        // scatter is about √(2·g/(N/2)) = 0.56σ, so t ≈ 2/(0.56/2) ≈ 7 on 3 degrees of freedom,
+        // rejected in about 97 % of ensembles (non-central t); 500 of them have a binomial error
+        // under 0.01.
+        let power = rejected(500, 4.0);
+        assert!(power > 0.9, "power {power}");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `biofilm sweep`: the thin command-line layer over [`biofilm_model::sweep`].
 
 use anyhow::{Context, Result, bail};
+use biofilm_analysis::stats::{DRIFT_ALPHA, MIN_DRIFT_REPLICAS};
 use biofilm_engine::domain::Comm;
 use biofilm_model::dynamics::Decomposition;
 use biofilm_model::sweep::{self, RunOptions, Sweep, SweepEvent};
@@ -82,12 +83,20 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
     if let Some(dir) = &args.collect {
         let s = load(None, dir)?;
         let n = sweep::collect(&s, dir)?;
-        // Of those, the runs that reached their steady state (a rheology sweep has no such test).
+        // Of those, the runs that reached their steady state, and the points steady by their
+        // replicas' drift tests (a rheology sweep has neither).
         let steady = biofilm_model::files::sweep_tables::Points::read(&dir.join("points.csv"))
             .ok()
             .filter(|_| s.rheo.is_none())
             .map(|p| {
-                format!(" ({} reached their steady state)", p.rows.iter().map(|r| r.steady_replicas).sum::<usize>())
+                let runs = p.rows.iter().map(|r| r.steady_replicas).sum::<usize>();
+                let verdicts: Vec<bool> = p.rows.iter().filter_map(|r| r.steady()).collect();
+                let points = verdicts.iter().filter(|&&v| v).count();
+                let drift = match verdicts.len() {
+                    0 => format!("no point has the {MIN_DRIFT_REPLICAS} replicas a drift test needs"),
+                    n => format!("{points} of {n} points show no drift of N_pp or N_pb at α = {DRIFT_ALPHA}"),
+                };
+                format!(" ({runs} reached their steady state; {drift})")
             });
         let total = s.n_points() * s.replicas;
         println!("{n} of {total} runs finished{}; tables in {}", steady.unwrap_or_default(), dir.display());

@@ -272,6 +272,7 @@ mod tests {
 
     use crate::config::CrosslinkBond;
     use crate::files::sweep_tables::{Model, Points};
+    use biofilm_analysis::stats::DriftTest;
 
     /// The points of `rows` (scheme, r, τ_G, E_a, [x, _, N_pp, N_pb]) as `points.csv` holds
     /// them, written and read back.
@@ -298,6 +299,7 @@ mod tests {
                     replicas: 2,
                     steady_replicas: 2,
                     means,
+                    drift: [DriftTest::UNTESTED; 2],
                 }
             })
             .collect();

@@ -131,6 +131,11 @@ pub struct SteadyState {
     pub anchored_bacteria: Plateau,
     /// Kinetic temperature.
     pub temperature: Plateau,
+    /// N_pp's change over the whole production (mean of its second half minus that of its
+    /// first): this run's share of a sweep's [`drift_test`](biofilm_analysis::stats::drift_test) over its replicas.
+    pub change_n_pp: f64,
+    /// N_pb's change over the whole production, likewise.
+    pub change_n_pb: f64,
 }
 
 /// Fewest effective samples in the window for a steady state to count as reached.
@@ -146,6 +151,13 @@ pub const MIN_WINDOW_FRACTION: f64 = 0.25;
 /// autocorrelation-corrected error. It counts as reached when both N_pp and N_pb have at least
 /// [`MIN_EFFECTIVE_SAMPLES`] effective samples in it, the means of its two halves agree within
 /// three combined standard errors, and it covers at least [`MIN_WINDOW_FRACTION`] of production.
+///
+/// That verdict is a single run's and is conservative where the counts' correlation time is a
+/// sizeable share of production: a pair of stationary AR(1) series with a correlation time of 25
+/// samples passes it 49 % of the time at 500 samples and 77 % at 1500, while a linear drift of 4σ
+/// over 500 samples still passes 22 % of the time (`docs/studies/paper-composition/
+/// steady_calibration.py calibrate`). Whether a point of a sweep is steady is better asked of its
+/// replicas together: `change_n_pp` and `change_n_pb` feed the sweep's [`drift_test`](biofilm_analysis::stats::drift_test).
 pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
     let rows = timeseries::read(&out.join("timeseries.csv"))?;
     let production: Vec<&timeseries::Row> = rows.iter().filter(|r| r.time > equilibration + 1e-9).collect();
@@ -193,7 +205,16 @@ pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
         rg: plateau(&column(|r| r.rg)),
         anchored_bacteria: plateau(&column(|r| r.anchored_bacteria as f64)),
         temperature: plateau(&column(|r| r.temperature)),
+        change_n_pp: half_change(&pp),
+        change_n_pb: half_change(&pb),
     })
+}
+
+/// The mean of the second half of `v` minus that of the first.
+fn half_change(v: &[f64]) -> f64 {
+    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
+    let (a, b) = v.split_at(v.len() / 2);
+    mean(b) - mean(a)
 }
 
 /// What `summary.json` holds.

@@ -38,7 +38,7 @@ use crate::rheo::Protocol;
 use crate::rng_streams;
 use crate::runner::{self, Report, total_steps, write_atomic};
 use anyhow::{Context, Result, anyhow, bail};
-use biofilm_analysis::stats::combine_replicas;
+use biofilm_analysis::stats::{combine_replicas, drift_test};
 use biofilm_analysis::table::Table;
 use serde::{Deserialize, Serialize};
 use std::fs;
@@ -604,7 +604,8 @@ fn value_text(v: &toml::Value) -> String {
 }
 
 /// Rewrites `results.csv` (one row per finished run) and `points.csv` (per point: the mean over
-/// its finished replicas with the error of [`replica_mean`]); see [`crate::files::sweep_tables`].
+/// its finished replicas with the error of [`replica_mean`], and the drift test of N_pp and N_pb
+/// over the replicas' changes); see [`crate::files::sweep_tables`].
 /// The plateau values are recomputed from each run's time series by [`runner::steady_state`], so
 /// every run of a sweep is judged by the same estimator. Returns the number of finished runs.
 pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
@@ -618,12 +619,15 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
         let jobs = sweep.jobs(out, Some(point))?;
         let mut values: Vec<Vec<(f64, f64)>> = vec![Vec::new(); QUANTITIES.len()];
         let mut steady = 0;
+        let mut changes: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
         let axes = axis_columns(sweep, point);
         let model = Model::of(&jobs[0].config);
         for (job, s) in jobs.iter().filter_map(|j| Some((j, sweep.finished_summary(j)?))) {
             finished += 1;
             let st = runner::steady_state(&job.dir, job.config.run.equilibration)?;
             steady += usize::from(st.reached);
+            changes[0].push(st.change_n_pp);
+            changes[1].push(st.change_n_pb);
             let plateaus = [&st.n_pp, &st.n_pb, &st.x, &st.y, &st.rg, &st.anchored_bacteria, &st.temperature]
                 .map(|p| (p.mean, p.stderr));
             for (k, p) in plateaus.iter().enumerate() {
@@ -638,6 +642,7 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
                 model,
                 steady_state: st.reached,
                 t_steady: st.from_time,
+                changes: [st.change_n_pp, st.change_n_pb],
                 plateaus,
                 events_created: count("events_created"),
                 events_broken: count("events_broken"),
@@ -652,7 +657,16 @@ pub fn collect(sweep: &Sweep, out: &Path) -> Result<usize> {
         for (m, v) in means.iter_mut().zip(&values) {
             *m = replica_mean(v);
         }
-        points.rows.push(PointMeans { point, axes, model, replicas: values[0].len(), steady_replicas: steady, means });
+        let drift = changes.each_ref().map(|c| drift_test(c));
+        points.rows.push(PointMeans {
+            point,
+            axes,
+            model,
+            replicas: values[0].len(),
+            steady_replicas: steady,
+            means,
+            drift,
+        });
     }
     write_atomic(&out.join("results.csv"), &results.to_csv())?;
     write_atomic(&out.join("points.csv"), &points.to_csv())?;

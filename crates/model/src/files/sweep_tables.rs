@@ -1,9 +1,11 @@
 //! A sweep's tables: `results.csv` (one row per finished run: point, replica, seed, the point's
-//! axis values, the model settings, whether and from when it reached its steady state, each
-//! plateau quantity of [`QUANTITIES`] with its error, the event counts and the wall time) and
-//! `points.csv` (per point: axis values, model settings, replicas and steady replicas, each
-//! quantity's replica mean and error). The axis columns (`case`, then the grid keys) sit between
-//! the leading columns and `r`. Reals are written with `{}` (shortest round trip), the wall time
+//! axis values, the model settings, whether and from when it reached its steady state, the
+//! changes of N_pp and N_pb over production, each plateau quantity of [`QUANTITIES`] with its
+//! error, the event counts and the wall time) and `points.csv` (per point: axis values, model
+//! settings, replicas and steady replicas, each quantity's replica mean and error, then the drift
+//! tests of N_pp and N_pb over the replicas and the point's verdict). The axis columns (`case`, then the grid keys) sit between
+//! the leading columns and `r`. Tables written before the drift columns existed read with NaN
+//! changes and untested points. Reals are written with `{}` (shortest round trip), the wall time
 //! with three decimals.
 //!
 //! A rheology sweep's tables have the columns of the runs' rheology tables instead; they are
@@ -12,6 +14,7 @@
 use crate::config::{Config, CrosslinkBond, Scheme};
 use crate::files::{variant_from_name, variant_name};
 use crate::sweep::QUANTITIES;
+use biofilm_analysis::stats::{DriftTest, steady_ensemble};
 use biofilm_analysis::table::{CsvError, Row, Table};
 use std::path::Path;
 
@@ -103,6 +106,22 @@ fn quantity_cells(q: &Quantities) -> impl Iterator<Item = String> + '_ {
     q.iter().flat_map(|(v, e)| [v.to_string(), e.to_string()])
 }
 
+/// Column `name` of `row`, NaN where the table has no such column (written before it existed).
+fn optional_number(t: &Table, row: &Row, name: &str) -> Result<f64, CsvError> {
+    if t.find(name).is_some() { t.number(row, name) } else { Ok(f64::NAN) }
+}
+
+/// The drift test of `quantity` in `row`: NaN throughout where the table predates it.
+fn read_drift(t: &Table, row: &Row, quantity: &str) -> Result<DriftTest, CsvError> {
+    let n = |suffix: &str| optional_number(t, row, &format!("drift_{quantity}{suffix}"));
+    Ok(DriftTest { mean: n("")?, stderr: n("_err")?, p_value: n("_p")? })
+}
+
+/// The drift columns of `points.csv` after the quantities: N_pp's and N_pb's mean change, its
+/// error and p-value, then the point's verdict.
+const DRIFT_COLUMNS: [&str; 7] =
+    ["drift_n_pp", "drift_n_pp_err", "drift_n_pp_p", "drift_n_pb", "drift_n_pb_err", "drift_n_pb_p", "steady_point"];
+
 fn read_quantities(t: &Table, row: &Row) -> Result<Quantities, CsvError> {
     let mut q = [(0.0, 0.0); QUANTITIES.len()];
     for (k, name) in QUANTITIES.iter().enumerate() {
@@ -146,6 +165,8 @@ pub struct RunResult {
     pub steady_state: bool,
     /// Where its steady-state window starts (τ0).
     pub t_steady: f64,
+    /// N_pp's and N_pb's change over production (second-half mean minus first-half mean).
+    pub changes: [f64; 2],
     /// Plateau values with their errors.
     pub plateaus: Quantities,
     /// Crosslinks created.
@@ -175,7 +196,7 @@ impl Results {
         let mut h: Vec<String> = RESULT_LEAD.map(String::from).to_vec();
         h.extend(self.axes.iter().cloned());
         h.extend(Model::COLUMNS.map(String::from));
-        h.extend(["steady_state", "t_steady"].map(String::from));
+        h.extend(["steady_state", "t_steady", "change_n_pp", "change_n_pb"].map(String::from));
         h.extend(quantity_header());
         h.extend(["events_created", "events_broken", "events_forced", "wall_s"].map(String::from));
         h
@@ -189,6 +210,7 @@ impl Results {
             cells.extend(r.axes.iter().cloned());
             cells.extend(r.model.cells());
             cells.extend([r.steady_state.to_string(), r.t_steady.to_string()]);
+            cells.extend(r.changes.map(|c| c.to_string()));
             cells.extend(quantity_cells(&r.plateaus));
             cells.extend([r.events_created, r.events_broken, r.events_forced].map(|n| n.to_string()));
             cells.push(format!("{:.3}", r.wall_s));
@@ -212,6 +234,7 @@ impl Results {
                 model: Model::read(&t, row)?,
                 steady_state: t.value(row, t.column("steady_state")?, "true or false")?,
                 t_steady: t.number(row, "t_steady")?,
+                changes: [optional_number(&t, row, "change_n_pp")?, optional_number(&t, row, "change_n_pb")?],
                 plateaus: read_quantities(&t, row)?,
                 events_created: whole("events_created")?,
                 events_broken: whole("events_broken")?,
@@ -238,6 +261,22 @@ pub struct PointMeans {
     pub steady_replicas: usize,
     /// Replica means with their errors ([`crate::sweep::replica_mean`]).
     pub means: Quantities,
+    /// The drift tests of N_pp and N_pb over the replicas' changes
+    /// ([`biofilm_analysis::stats::drift_test`]).
+    pub drift: [DriftTest; 2],
+}
+
+impl PointMeans {
+    /// Whether the point is steady by its replicas' drift tests
+    /// ([`biofilm_analysis::stats::steady_ensemble`]); `None` with too few replicas.
+    pub fn steady(&self) -> Option<bool> {
+        steady_ensemble(&self.drift)
+    }
+}
+
+/// `steady_point`'s text for a verdict.
+fn verdict_text(v: Option<bool>) -> String {
+    v.map_or("untested".to_string(), |b| b.to_string())
 }
 
 /// `points.csv`.
@@ -257,6 +296,7 @@ impl Points {
         h.extend(Model::COLUMNS.map(String::from));
         h.extend(["replicas", "steady_replicas"].map(String::from));
         h.extend(quantity_header());
+        h.extend(DRIFT_COLUMNS.map(String::from));
         h
     }
 
@@ -274,6 +314,8 @@ impl Points {
             cells.extend(p.model.cells());
             cells.extend([p.replicas.to_string(), p.steady_replicas.to_string()]);
             cells.extend(quantity_cells(&p.means));
+            cells.extend(p.drift.iter().flat_map(|d| [d.mean, d.stderr, d.p_value].map(|v| v.to_string())));
+            cells.push(verdict_text(p.steady()));
             t.push(&cells);
         }
         t.to_csv()
@@ -293,6 +335,7 @@ impl Points {
                 replicas: whole("replicas")?,
                 steady_replicas: whole("steady_replicas")?,
                 means: read_quantities(&t, row)?,
+                drift: [read_drift(&t, row, "n_pp")?, read_drift(&t, row, "n_pb")?],
             });
         }
         Ok(Points { axes, rows })
@@ -322,11 +365,30 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
 0,3.0,0.5,4,4,3,0.5,4,ssa,2,1,41.5,0.8,17.25,0.5,0.7063829787234043,0.01,0.2936170212765957,0.01,2.5,0.01,1,0,1.0012,0.001
 ";
 
-    /// `text` as today's writer spells it: a `bond` column after `scheme`, harmonic in every row.
-    fn with_bond(text: &str) -> String {
-        text.replace(",scheme,", ",scheme,bond,")
+    /// `text` as today's writer spells it: a `bond` column after `scheme`, harmonic in every row;
+    /// NaN changes after `t_steady` in `results.csv`; untested drift columns at the end of
+    /// `points.csv`.
+    fn as_today(text: &str) -> String {
+        let bond = text
+            .replace(",scheme,", ",scheme,bond,")
             .replace(",ssa,", ",ssa,harmonic,")
-            .replace(",paper,", ",paper,harmonic,")
+            .replace(",paper,", ",paper,harmonic,");
+        let mut lines = bond.lines().map(|l| l.split(',').map(String::from).collect::<Vec<_>>());
+        let header = lines.next().unwrap();
+        let rows: Vec<Vec<String>> = lines.collect();
+        let mut out = vec![header.clone()];
+        out.extend(rows);
+        match header.iter().position(|c| c == "t_steady") {
+            Some(k) => out.iter_mut().enumerate().for_each(|(i, l)| {
+                let cells = if i == 0 { ["change_n_pp", "change_n_pb"] } else { ["NaN", "NaN"] };
+                l.splice(k + 1..k + 1, cells.map(String::from));
+            }),
+            None => out.iter_mut().enumerate().for_each(|(i, l)| match i {
+                0 => l.extend(DRIFT_COLUMNS.map(String::from)),
+                _ => l.extend(["NaN"; 6].into_iter().chain(["untested"]).map(String::from)),
+            }),
+        }
+        out.iter().map(|l| l.join(",") + "\n").collect()
     }
 
     #[test]
@@ -345,8 +407,8 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
         assert!(b.wall_s.is_nan());
         assert_eq!((a.model.bond, b.model.bond), (CrosslinkBond::Harmonic, CrosslinkBond::Harmonic));
         // Written back with the bond column, which then reads and writes byte for byte.
-        assert_eq!(r.to_csv(), with_bond(OLD_RESULTS));
-        let confined = with_bond(OLD_RESULTS).replacen(",ssa,harmonic,", ",ssa,confined,", 1);
+        assert_eq!(r.to_csv(), as_today(OLD_RESULTS));
+        let confined = as_today(OLD_RESULTS).replacen(",ssa,harmonic,", ",ssa,confined,", 1);
         let c = Results::parse("results.csv", &confined).unwrap();
         assert_eq!((c.rows[0].model.bond, c.rows[1].model.bond), (CrosslinkBond::Confined, CrosslinkBond::Harmonic));
         assert_eq!(c.to_csv(), confined);
@@ -356,11 +418,31 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
             (2, 1, Some("3.0"))
         );
         assert_eq!(quantity(&p.rows[0].means, "x"), (0.7063829787234043, 0.01));
-        assert_eq!(p.to_csv(), with_bond(OLD_POINTS));
-        assert_eq!(Points::parse("points.csv", &with_bond(OLD_POINTS)).unwrap(), p);
+        assert_eq!(p.to_csv(), as_today(OLD_POINTS));
+        let again = Points::parse("points.csv", &as_today(OLD_POINTS)).unwrap();
+        assert_eq!(again.to_csv(), p.to_csv());
         // A sweep without axes: the model columns follow the leading ones.
         let none = Points { axes: Vec::new(), rows: Vec::new() };
         assert_eq!(Points::parse("p.csv", &none.to_csv()).unwrap(), none);
+    }
+
+    #[test]
+    fn drift_tests_and_the_verdict_round_trip() {
+        let mut p = Points::parse("points.csv", OLD_POINTS).unwrap();
+        let test = |mean: f64, p_value: f64| DriftTest { mean, stderr: 0.5, p_value };
+        p.rows[0].drift = [test(1.25, 0.2), test(-3.0, 0.01)];
+        let text = p.to_csv();
+        assert!(text.lines().nth(1).unwrap().ends_with(",1.25,0.5,0.2,-3,0.5,0.01,false"), "{text}");
+        let back = Points::parse("points.csv", &text).unwrap();
+        assert_eq!(back, p);
+        assert_eq!(back.rows[0].steady(), Some(false));
+        p.rows[0].drift[1].p_value = 0.03;
+        assert_eq!(p.rows[0].steady(), Some(true));
+        assert!(p.to_csv().ends_with(",true\n"));
+        let mut r = Results::parse("results.csv", OLD_RESULTS).unwrap();
+        r.rows[0].changes = [2.5, -0.75];
+        let back = Results::parse("results.csv", &r.to_csv()).unwrap();
+        assert_eq!(back.rows[0].changes, [2.5, -0.75]);
     }
 
     #[test]
@@ -378,7 +460,7 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
         let bad = Results::parse("results.csv", &OLD_RESULTS.replace(",true,", ",yes,")).unwrap_err().to_string();
         assert_eq!(bad, "results.csv, line 2, column `steady_state`: `yes` is not true or false");
         assert_eq!(
-            e(&with_bond(OLD_POINTS).replace(",harmonic,", ",fene,")),
+            e(&as_today(OLD_POINTS).replace(",harmonic,", ",fene,")),
             "sweep/points.csv, line 2, column `bond`: `fene` is not a crosslink bond (harmonic, confined)"
         );
     }

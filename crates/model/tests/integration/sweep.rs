@@ -3,6 +3,7 @@
 
 use crate::common;
 
+use biofilm_model::files::sweep_tables::{Points, Results};
 use biofilm_model::sweep::{self, RunOptions, Sweep, SweepEvent};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -70,6 +71,26 @@ fn killed_sweep_reruns_to_the_same_results() {
     assert_eq!(rows.len(), 5);
     assert!(rows[0].starts_with("point,replica,seed,bacteria.sticky_fraction,r,e_pp"), "{}", rows[0]);
     assert!(rows[3].starts_with("1,0,"), "{}", rows[3]);
+    // Each point's drift is the mean of its replicas' changes; two replicas are too few for a
+    // verdict.
+    let results = Results::parse("results.csv", &fs::read_to_string(whole.join("results.csv")).unwrap()).unwrap();
+    let points = Points::read(&whole.join("points.csv")).unwrap();
+    for p in &points.rows {
+        let changes: Vec<[f64; 2]> = results.rows.iter().filter(|r| r.point == p.point).map(|r| r.changes).collect();
+        assert_eq!(changes.len(), 2);
+        for k in 0..2 {
+            assert!(changes.iter().all(|c| c[k].is_finite()), "{changes:?}");
+            assert!((p.drift[k].mean - (changes[0][k] + changes[1][k]) / 2.0).abs() < 1e-12, "{:?}", p.drift);
+            assert!(p.drift[k].p_value.is_nan());
+        }
+        assert_eq!(p.steady(), None);
+    }
+    assert!(
+        fs::read_to_string(whole.join("points.csv"))
+            .unwrap()
+            .lines()
+            .all(|l| l.ends_with(",untested") || l.ends_with(",steady_point"))
+    );
 
     // A different sweep may not reuse the directory.
     let other = Sweep::from_toml(&SPEC.replace("replicas = 2", "replicas = 3"), Path::new(".")).unwrap();
