@@ -29,8 +29,11 @@ pub struct PointRow {
     pub n_pb: (f64, f64),
     /// Replicas finished.
     pub replicas: usize,
-    /// Of which reached a steady state.
+    /// Of which reached a steady state by their own test.
     pub steady_replicas: usize,
+    /// Whether the replicas together show no drift of N_pp or N_pb
+    /// ([`crate::stats::steady_ensemble`]); `None` with too few replicas.
+    pub steady_point: Option<bool>,
     /// Replica-mean p–p crosslink lifetime (exponential MLE) and its error (the larger of the
     /// replicas' scatter and the runs' own errors, as for every replica mean).
     pub lifetime_pp: Option<(f64, f64)>,
@@ -241,11 +244,12 @@ pub fn markdown(a: &SweepAnalysis, finished: usize, runs: usize) -> String {
     }
     for (i, g) in a.groups.iter().enumerate() {
         s += &format!("\n## Group {i}: {}\n\n", g.label);
-        s += "| r | E_pp | E_pb | x | y | N_pp | N_pb | steady/replicas | τ_pp | τ_pb |\n|---|---|---|---|---|---|---|---|---|---|\n";
+        s += "| r | E_pp | E_pb | x | y | N_pp | N_pb | steady/replicas | no drift | τ_pp | τ_pb |\n\
+              |---|---|---|---|---|---|---|---|---|---|---|\n";
         for p in &g.points {
             let lt = |v: Option<(f64, f64)>| v.map_or("–".into(), pm);
             s += &format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} |\n",
                 p.r,
                 p.e_pp,
                 p.e_pb,
@@ -255,6 +259,11 @@ pub fn markdown(a: &SweepAnalysis, finished: usize, runs: usize) -> String {
                 pm(p.n_pb),
                 p.steady_replicas,
                 p.replicas,
+                match p.steady_point {
+                    Some(true) => "yes",
+                    Some(false) => "**no**",
+                    None => "untested",
+                },
                 lt(p.lifetime_pp),
                 lt(p.lifetime_pb)
             );
@@ -329,6 +338,7 @@ mod tests {
             n_pb: (100.0 * (1.0 - x), 1.0),
             replicas: 2,
             steady_replicas: 2,
+            steady_point: None,
             lifetime_pp: None,
             lifetime_pb: Some((lifetime_pb, 0.1)),
         }

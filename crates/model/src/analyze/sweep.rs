@@ -128,6 +128,7 @@ pub fn sweep_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
                 n_pb: q("n_pb"),
                 replicas: row.replicas,
                 steady_replicas: row.steady_replicas,
+                steady_point: row.steady(),
                 lifetime_pp: (!lt[0].is_empty()).then(|| sweep::replica_mean(&lt[0])),
                 lifetime_pb: (!lt[1].is_empty()).then(|| sweep::replica_mean(&lt[1])),
             });
