@@ -6,7 +6,9 @@ E_e,pb = 2, 6) and, for E_e,pp = E_e,pb = 4, the Fig. 2 sweep's K_CL = 30 harmon
 same r (FIG2/points.csv: the same keys, other seeds). Only points whose replicas all finished
 are used. It prints, in markdown:
 
-1. x(r) for every energy pair (replica mean ± the error of their scatter, steady replicas).
+1. x(r) for every energy pair (replica mean ± the error of their scatter, the replicas steady by
+   their own test, and "drifts" where the point fails the drift test over its replicas,
+   `steady_point` of points.csv).
 2. The paper's claim that a common E_e cancels from x(r): at each r, the points with
    E_e,pp = E_e,pb are compared by χ² about their weighted mean (n − 1 degrees of freedom) with
    its p-value; and the largest pairwise difference in units of its error.
@@ -59,6 +61,7 @@ def point(r, source):
         "x_err": float(r["x_err"]),
         "replicas": int(r["replicas"]),
         "steady": int(r["steady_replicas"] or 0),
+        "drifts": r.get("steady_point") == "false",
         "source": source,
     }
 
@@ -89,7 +92,8 @@ def main():
         cells = []
         for r in rs:
             p = at.get((e[0], e[1], r))
-            cells.append(f"{p['x']:.3f} ± {p['x_err']:.3f} ({p['steady']}/{p['replicas']})" if p else "–")
+            drift = ", drifts" if p and p["drifts"] else ""
+            cells.append(f"{p['x']:.3f} ± {p['x_err']:.3f} ({p['steady']}/{p['replicas']}{drift})" if p else "–")
         src = sorted({p["source"] for p in points if (p["e_pp"], p["e_pb"]) == e})
         print(f"| {e[0]:g} | {e[1]:g} | " + " | ".join(cells) + f" | {', '.join(src)} |")
 
