@@ -150,8 +150,8 @@ def main():
         for v in variants:
             c = next((c for c in fit[v]["crossovers"] if (c["e_pp"], c["e_pb"]) == e), None)
             if c and c.get("r_star") is not None:
-                lo, hi = c["ci95_bootstrap"]
-                row += f" {c['r_star']:.3f} [{lo:.3f}, {hi:.3f}] |"
+                lo, hi = (f"{b:.3f}" if b is not None else "–" for b in c["ci95_bootstrap"])
+                row += f" {c['r_star']:.3f} [{lo}, {hi}] |"
             else:
                 row += " none |"
         print(row)
@@ -166,8 +166,8 @@ def main():
                 if q is None:
                     cells.append("1")
                 else:
-                    lo, hi = q["ci95_profile"]
-                    cells.append(f"{q['value']:.2f} [{lo:.2f}, {hi:.2f}]")
+                    lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
+                    cells.append(f"{q['value']:.2f} [{lo}, {hi}]")
             cells.append(f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})")
             print(f"| {v} | " + " | ".join(cells) + " |")
 
