@@ -38,6 +38,15 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
         "{}; errors corrected for autocorrelation (statistical inefficiency g). Steady state reached: {} ({})",
         steady.window, steady.reached, steady.test
     );
+    if !steady.reached {
+        notes.push(format!(
+            "the run's own steady-state test failed; with {:.0} and {:.0} effective samples of N_pp and N_pb in the \
+             window it fails stationary series often too (about half of them once the correlation time is 1/20 of \
+             production): replicas run as a sweep get a drift test that needs no correlation time (points.csv, \
+             steady_point)",
+            steady.n_pp.n_eff, steady.n_pb.n_eff
+        ));
+    }
     let plateau = [
         ("n_pp", &steady.n_pp),
         ("n_pb", &steady.n_pb),
