@@ -166,9 +166,13 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
 const RESTART_NOTE: &str =
     "finished without a checkpoint.json to continue from; running it again from step 0 with its seed";
 
-/// Runs a sweep with an overall progress bar (steps of all runs, with ETA).
+/// Runs a sweep with an overall progress bar (steps of all runs, with ETA). Where standard error
+/// is no terminal (a background job's log, a batch system's output file) the bar does not draw,
+/// and each finished run prints a line to standard output instead: which, how many of all, the
+/// elapsed time and the ETA.
 pub fn run_with_bar(s: &Sweep, out: &Path, opts: &RunOptions, quiet: bool) -> Result<()> {
     let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
+    let plain = !quiet && bar.is_hidden();
     bar.set_style(ProgressStyle::with_template(
         "{elapsed_precise} [{bar:40}] {percent}% of all steps (eta {eta}) {msg}",
     )?);
@@ -187,9 +191,21 @@ pub fn run_with_bar(s: &Sweep, out: &Path, opts: &RunOptions, quiet: bool) -> Re
             }
         }
         SweepEvent::Steps(k) => bar.inc(k),
-        SweepEvent::Finished(..) => {
+        SweepEvent::Finished(p, r) => {
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            bar.set_message(format!("{d}/{} runs done", runs.load(std::sync::atomic::Ordering::Relaxed)));
+            let n = runs.load(std::sync::atomic::Ordering::Relaxed);
+            bar.set_message(format!("{d}/{n} runs done"));
+            if plain {
+                let hms = |t: std::time::Duration| {
+                    let s = t.as_secs();
+                    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+                };
+                println!(
+                    "point {p} replica {r} finished: {d} of {n} runs done, {} elapsed, eta {}",
+                    hms(bar.elapsed()),
+                    hms(bar.eta())
+                );
+            }
         }
         SweepEvent::Failed(p, r, msg) => bar.println(format!("point {p} replica {r} failed: {msg}")),
         SweepEvent::Restarted(p, r) => bar.println(format!("point {p} replica {r}: {RESTART_NOTE}")),

@@ -105,8 +105,14 @@ fn bonds_are_grouped_apart() {
         + "[[cases]]\n\"crosslinks.bond\" = \"harmonic\"\n[[cases]]\n\"crosslinks.bond\" = \"confined\"\n";
     std::fs::write(&spec, text).unwrap();
     let out = dir.join("sweep");
-    let o = biofilm(&["sweep", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    // Not a terminal: no bar, but a line per finished run, the last counting all of them.
+    let o = biofilm(&["sweep", spec.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let runs = std::fs::read_to_string(out.join("results.csv")).unwrap().lines().count() - 1;
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = stdout.lines().filter(|l| l.contains(" finished: ")).collect();
+    assert_eq!(lines.len(), runs, "{stdout}");
+    assert!(lines[runs - 1].contains(&format!(" finished: {runs} of {runs} runs done, ")), "{stdout}");
     let points = std::fs::read_to_string(out.join("points.csv")).unwrap();
     let bonds: Vec<&str> = points.lines().skip(1).map(|l| l.split(',').nth(10).unwrap()).collect();
     assert_eq!(points.lines().next().unwrap().split(',').nth(10), Some("bond"));
