@@ -21,6 +21,11 @@ covers at least 25 % of production. This script carries a port of that test (num
                        series with the statistical inefficiencies g its own production shows
                        (phi = (g - 1)/(g + 1)), 60 pairs each, at its own length and at each
                        production T (tau0) given;
+  drift DIR ... --from T
+                       the drift test of `biofilm sweep --collect` (Student's t over each point's
+                       replicas of the change between the halves, both p >= 0.025 for a steady
+                       point) on the samples after time T (tau0) instead of after the
+                       equilibration: for runs whose plateau is averaged over a later window;
   pool DIR ...         per case of each sweep directory (its points.csv, written by `biofilm sweep
                        --collect`): the points' drift tests of N_pp and N_pb pooled (Stouffer: each
                        point's two-sided p turned into a signed z, summed over the case's points and
@@ -36,6 +41,7 @@ Usage: python3 steady_calibration.py check fig2-ssa-16
        python3 steady_calibration.py calibrate
        python3 steady_calibration.py expect fig2-ssa-16 --production 1000 3000
        python3 steady_calibration.py pool fig2-ssa-16
+       python3 steady_calibration.py drift size-12 size-16 size-20 --from 500
 Needs numpy. Seeds are fixed: the output is the same on every run.
 """
 import csv
@@ -179,6 +185,46 @@ def expect(studies, productions):
               f"expected of stationary series with the runs' g: {cells}")
 
 
+def student_sf2(t, dof):
+    """Two-sided tail P(|T| > |t|) of Student's t with dof degrees of freedom (numerical)."""
+    from math import exp, lgamma, pi, sqrt
+
+    c = exp(lgamma((dof + 1) / 2) - lgamma(dof / 2)) / sqrt(dof * pi)
+    u = np.linspace(0.0, abs(t), 200001)
+    return 1.0 - 2.0 * np.trapezoid(c * (1.0 + u * u / dof) ** (-(dof + 1) / 2), u)
+
+
+def drift(studies, start):
+    for study in studies:
+        by_point = {}
+        for ts in sorted(glob.glob(os.path.join(study, "runs", "*", "timeseries.csv"))):
+            d = os.path.dirname(ts)
+            if not os.path.exists(os.path.join(d, "summary.json")):
+                continue
+            rows = [r for r in csv.DictReader(open(ts)) if float(r["time"]) > start + 1e-9]
+            change = []
+            for q in ("n_pp", "n_pb"):
+                v = np.array([float(r[q]) for r in rows])
+                change.append(v[len(v) // 2 :].mean() - v[: len(v) // 2].mean())
+            by_point.setdefault(os.path.basename(d).split("-")[0], []).append(change)
+        steady = 0
+        print(f"| {study}: point | replicas | N_pp change | p | N_pb change | p | steady |")
+        print("|---|---|---|---|---|---|---|")
+        for point, changes in sorted(by_point.items()):
+            if len(changes) < 3:
+                continue
+            cells, ok = [], True
+            for k in (0, 1):
+                c = np.array([x[k] for x in changes])
+                m, se = c.mean(), c.std(ddof=1) / np.sqrt(len(c))
+                p = (1.0 if m == 0 else 0.0) if se == 0 else student_sf2(m / se, len(c) - 1)
+                ok &= p >= 0.025
+                cells.append(f"{m:+.1f} ± {se:.1f} | {p:.3f}")
+            steady += ok
+            print(f"| {point} | {len(changes)} | {' | '.join(cells)} | {'yes' if ok else 'no'} |")
+        print(f"{study}: {steady} points steady after t = {start:g} tau0")
+
+
 def pool(studies):
     from statistics import NormalDist
 
@@ -210,6 +256,8 @@ def main(argv):
     command, rest = argv[0], argv[1:]
     if command == "check" and rest:
         check(rest)
+    elif command == "drift" and "--from" in rest and rest.index("--from") == len(rest) - 2:
+        drift(rest[:-2], float(rest[-1]))
     elif command == "pool" and rest:
         pool(rest)
     elif command == "calibrate" and not rest:
