@@ -12,6 +12,13 @@ are used. It prints, in markdown:
 2. The paper's claim that a common E_e cancels from x(r): at each r, the points with
    E_e,pp = E_e,pb are compared by χ² about their weighted mean (n − 1 degrees of freedom) with
    its p-value; and the largest pairwise difference in units of its error.
+2b. Linker depletion: every polymer bead holds at most one crosslink, so by mass action (p–p
+   needs two free polymer beads, p–b one and a free sticky bead) N_pp/N_pb moves with a common
+   E_e as (free polymer beads)/(free sticky beads). For each common E_e against E_e = 4 at each
+   r: the linkers taken (2 N_pp + N_pb of the polymer beads), the change of N_pp/N_pb that
+   depletion alone predicts, the observed change (error from the four counts' errors), and
+   their ratio: 1 where depletion explains the shift. The bead counts come from the points'
+   first run's summary.json (`build`).
 3. The crossover r* (x = 1/2) of each energy pair, interpolated linearly in r between the two
    points that bracket it (none when x stays on one side of 1/2).
 4. One two-channel fit over every point (`biofilm fit two-channel`, whose weights w = exp(E_e)
@@ -52,8 +59,15 @@ def complete(rows):
     return [r for r in rows if int(r["replicas"] or 0) == full]
 
 
-def point(r, source):
+def point(r, source, study):
+    build = json.load(open(os.path.join(study, "runs", f"p{int(r['point']):04d}-r00", "summary.json")))["build"]
     return {
+        "n_pp": float(r["n_pp"]),
+        "n_pp_err": float(r["n_pp_err"]),
+        "n_pb": float(r["n_pb"]),
+        "n_pb_err": float(r["n_pb_err"]),
+        "polymer": build["n_polymer"],
+        "sticky": build["n_sticky"],
         "r": float(r["r"]),
         "e_pp": float(r["e_pp"]),
         "e_pb": float(r["e_pb"]),
@@ -78,11 +92,11 @@ def crossover(points):
 def main():
     fig3, fig2 = sys.argv[1], sys.argv[2]
     exe = sys.argv[3] if len(sys.argv) > 3 else "biofilm"
-    points = [point(r, "fig3") for r in complete(list(csv.DictReader(open(os.path.join(fig3, "points.csv")))))]
+    points = [point(r, "fig3", fig3) for r in complete(list(csv.DictReader(open(os.path.join(fig3, "points.csv")))))]
     rs = sorted({p["r"] for p in points})
     for r in complete(list(csv.DictReader(open(os.path.join(fig2, "points.csv"))))):
         if float(r["k_cl"]) == 30 and r["bond"] == "harmonic" and float(r["r"]) in rs:
-            points.append(point(r, "fig2"))
+            points.append(point(r, "fig2", fig2))
     pairs = sorted({(p["e_pp"], p["e_pb"]) for p in points}, key=lambda e: (e[0] != e[1], e))
     at = {(p["e_pp"], p["e_pb"], p["r"]): p for p in points}
 
@@ -114,6 +128,24 @@ def main():
         )
         names = ", ".join(f"{p['e_pp']:g}" for p in same)
         print(f"| {r:g} | {names} | {mean:.3f} | {chi2:.1f} ({len(same) - 1}) | {chi2_sf(chi2, len(same) - 1):.2g} | {zmax:.1f} |")
+
+    print()
+    print("| r | E_e against 4 | linkers taken | depletion predicts | observed N_pp/N_pb change | observed / predicted |")
+    print("|---|---|---|---|---|---|")
+    for r in rs:
+        ref = at.get((4.0, 4.0, r))
+        for e in pairs:
+            p = at.get((e[0], e[1], r))
+            if e[0] != e[1] or e[0] == 4.0 or p is None or ref is None or min(p["n_pb"], ref["n_pb"]) <= 0:
+                continue
+            free = [q["polymer"] - 2 * q["n_pp"] - q["n_pb"] for q in (p, ref)]
+            sites = [q["sticky"] - q["n_pb"] for q in (p, ref)]
+            predicted = (free[0] / free[1]) / (sites[0] / sites[1])
+            observed = (p["n_pp"] / p["n_pb"]) / (ref["n_pp"] / ref["n_pb"])
+            rel = math.sqrt(sum((q[f"{k}_err"] / q[k]) ** 2 for q in (p, ref) for k in ("n_pp", "n_pb")))
+            taken = " / ".join(f"{(q['polymer'] - f) / q['polymer']:.0%}" for q, f in zip((p, ref), free))
+            print(f"| {r:g} | {e[0]:g} | {taken} | {predicted:.2f} | {observed:.2f} ± {observed * rel:.2f} "
+                  f"| {observed / predicted:.2f} ± {observed / predicted * rel:.2f} |")
 
     fits = os.path.join(fig3, "fits")
     os.makedirs(fits, exist_ok=True)
