@@ -260,7 +260,7 @@ pub fn drift_test(changes: &[f64]) -> DriftTest {
 /// Whether an ensemble is steady in every one of `tests` (one per quantity): each p-value at
 /// least [`DRIFT_ALPHA`] divided by the number of tests (Bonferroni), so a steady ensemble fails
 /// with probability at most [`DRIFT_ALPHA`]. `None` when a test has no p-value (too few
-/// replicas).
+/// replicas). With no tests there is nothing to fail: `Some(true)`.
 pub fn steady_ensemble(tests: &[DriftTest]) -> Option<bool> {
     let level = DRIFT_ALPHA / tests.len() as f64;
     tests.iter().map(|t| (!t.p_value.is_nan()).then_some(t.p_value >= level)).try_fold(true, |all, ok| Some(all && ok?))
@@ -441,9 +441,10 @@ mod tests {
         let size = rejected(2000, 0.0);
         assert!((size - 0.05).abs() < 4.0 * 0.0049, "size {size}");
         // A common linear drift of 4σ over the run shifts the half-means by 2σ; a change's own
-        // scatter is about √(2·g/(N/2)) = 0.56σ, so t ≈ 2/(0.56/2) ≈ 7 on 3 degrees of freedom,
-        // rejected in about 97 % of ensembles (non-central t); 500 of them have a binomial error
-        // under 0.01.
+        // scatter is at most about √(2·g/(N/2)) = 0.56σ (less: the two halves' means are
+        // positively correlated), so t ≳ 2/(0.56/2) ≈ 7 on 3 degrees of freedom, rejected in at
+        // least about 97 % of ensembles (non-central t); 500 of them have a binomial error under
+        // 0.01.
         let power = rejected(500, 4.0);
         assert!(power > 0.9, "power {power}");
     }
