@@ -231,6 +231,15 @@ impl DriftTest {
     pub const UNTESTED: DriftTest = DriftTest { mean: f64::NAN, stderr: f64::NAN, p_value: f64::NAN };
 }
 
+/// A run's change of a quantity over its production, the input of [`drift_test`]: the mean of
+/// the second half of `v` minus that of the first (the middle sample, for odd lengths, in the
+/// second).
+pub fn half_change(v: &[f64]) -> f64 {
+    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
+    let (a, b) = v.split_at(v.len() / 2);
+    mean(b) - mean(a)
+}
+
 /// Student's t test of a zero mean over the replicas' `changes`. In a steady state each
 /// replica's change has mean zero whatever the series' correlation time, and the replicas are
 /// independent, so the test needs no autocorrelation estimate: it calls a steady ensemble
@@ -389,12 +398,6 @@ mod tests {
         assert!(flat.t0_index <= n / 4, "stationary t0 {}", flat.t0_index);
     }
 
-    /// Second-half mean minus first-half mean.
-    fn change(x: &[f64]) -> f64 {
-        let (a, b) = x.split_at(x.len() / 2);
-        b.iter().sum::<f64>() / b.len() as f64 - a.iter().sum::<f64>() / a.len() as f64
-    }
-
     #[test]
     fn drift_test_matches_students_t_by_hand() {
         // Changes 1, 2, 3: mean 2, s = 1, t = 2√3 with 2 degrees of freedom, whose CDF is
@@ -430,7 +433,7 @@ mod tests {
                 .map(|r| {
                     let mut x = ar1(n, phi, 10_000 + 4 * k + r);
                     x.iter_mut().enumerate().for_each(|(t, v)| *v += drift * t as f64 / n as f64);
-                    change(&x)
+                    half_change(&x)
                 })
                 .collect();
             drift_test(&changes)

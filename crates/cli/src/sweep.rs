@@ -6,7 +6,7 @@ use biofilm_engine::domain::Comm;
 use biofilm_model::dynamics::Decomposition;
 use biofilm_model::sweep::{self, RunOptions, Sweep, SweepEvent};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{FormattedDuration, ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `biofilm sweep`.
@@ -196,14 +196,10 @@ pub fn run_with_bar(s: &Sweep, out: &Path, opts: &RunOptions, quiet: bool) -> Re
             let n = runs.load(std::sync::atomic::Ordering::Relaxed);
             bar.set_message(format!("{d}/{n} runs done"));
             if plain {
-                let hms = |t: std::time::Duration| {
-                    let s = t.as_secs();
-                    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
-                };
                 println!(
                     "point {p} replica {r} finished: {d} of {n} runs done, {} elapsed, eta {}",
-                    hms(bar.elapsed()),
-                    hms(bar.eta())
+                    FormattedDuration(bar.elapsed()),
+                    FormattedDuration(bar.eta())
                 );
             }
         }

@@ -25,7 +25,9 @@ use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, Timese
 use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::lifetimes::{self, LifetimeSummary};
-use biofilm_analysis::stats::{EQUILIBRATION_CANDIDATES, Estimate, detect_equilibration, estimate_from, mean_stderr};
+use biofilm_analysis::stats::{
+    EQUILIBRATION_CANDIDATES, Estimate, detect_equilibration, estimate_from, half_change, mean_stderr,
+};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs;
@@ -131,8 +133,8 @@ pub struct SteadyState {
     pub anchored_bacteria: Plateau,
     /// Kinetic temperature.
     pub temperature: Plateau,
-    /// N_pp's change over the whole production (mean of its second half minus that of its
-    /// first): this run's share of a sweep's [`drift_test`](biofilm_analysis::stats::drift_test) over its replicas.
+    /// N_pp's change over the whole production ([`half_change`]): this run's share of a sweep's
+    /// [`drift_test`](biofilm_analysis::stats::drift_test) over its replicas.
     pub change_n_pp: f64,
     /// N_pb's change over the whole production, likewise.
     pub change_n_pb: f64,
@@ -157,7 +159,8 @@ pub const MIN_WINDOW_FRACTION: f64 = 0.25;
 /// samples passes it 49 % of the time at 500 samples and 77 % at 1500, while a linear drift of 4σ
 /// over 500 samples still passes 22 % of the time (`docs/studies/paper-composition/
 /// steady_calibration.py calibrate`). Whether a point of a sweep is steady is better asked of its
-/// replicas together: `change_n_pp` and `change_n_pb` feed the sweep's [`drift_test`](biofilm_analysis::stats::drift_test).
+/// replicas together: `change_n_pp` and `change_n_pb` feed the sweep's
+/// [`drift_test`](biofilm_analysis::stats::drift_test).
 pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
     let rows = timeseries::read(&out.join("timeseries.csv"))?;
     let production: Vec<&timeseries::Row> = rows.iter().filter(|r| r.time > equilibration + 1e-9).collect();
@@ -208,13 +211,6 @@ pub fn steady_state(out: &Path, equilibration: f64) -> Result<SteadyState> {
         change_n_pp: half_change(&pp),
         change_n_pb: half_change(&pb),
     })
-}
-
-/// The mean of the second half of `v` minus that of the first.
-fn half_change(v: &[f64]) -> f64 {
-    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
-    let (a, b) = v.split_at(v.len() / 2);
-    mean(b) - mean(a)
 }
 
 /// What `summary.json` holds.

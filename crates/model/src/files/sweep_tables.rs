@@ -3,10 +3,10 @@
 //! changes of N_pp and N_pb over production, each plateau quantity of [`QUANTITIES`] with its
 //! error, the event counts and the wall time) and `points.csv` (per point: axis values, model
 //! settings, replicas and steady replicas, each quantity's replica mean and error, then the drift
-//! tests of N_pp and N_pb over the replicas and the point's verdict). The axis columns (`case`, then the grid keys) sit between
-//! the leading columns and `r`. Tables written before the drift columns existed read with NaN
-//! changes and untested points. Reals are written with `{}` (shortest round trip), the wall time
-//! with three decimals.
+//! tests of N_pp and N_pb over the replicas and the point's verdict). The axis columns (`case`,
+//! then the grid keys) sit between the leading columns and `r`. Tables written before the drift
+//! columns existed read with NaN changes and untested points. Reals are written with `{}`
+//! (shortest round trip), the wall time with three decimals.
 //!
 //! A rheology sweep's tables have the columns of the runs' rheology tables instead; they are
 //! written and read as plain [`Table`]s (see [`crate::sweep::collect`]).
@@ -111,10 +111,11 @@ fn optional_number(t: &Table, row: &Row, name: &str) -> Result<f64, CsvError> {
     if t.find(name).is_some() { t.number(row, name) } else { Ok(f64::NAN) }
 }
 
-/// The drift test of `quantity` in `row`: NaN throughout where the table predates it.
-fn read_drift(t: &Table, row: &Row, quantity: &str) -> Result<DriftTest, CsvError> {
-    let n = |suffix: &str| optional_number(t, row, &format!("drift_{quantity}{suffix}"));
-    Ok(DriftTest { mean: n("")?, stderr: n("_err")?, p_value: n("_p")? })
+/// The drift test whose mean, error and p-value are the three `columns` of `row`: NaN throughout
+/// where the table predates it.
+fn read_drift(t: &Table, row: &Row, columns: &[&str]) -> Result<DriftTest, CsvError> {
+    let n = |k: usize| optional_number(t, row, columns[k]);
+    Ok(DriftTest { mean: n(0)?, stderr: n(1)?, p_value: n(2)? })
 }
 
 /// The drift columns of `points.csv` after the quantities: N_pp's and N_pb's mean change, its
@@ -335,7 +336,7 @@ impl Points {
                 replicas: whole("replicas")?,
                 steady_replicas: whole("steady_replicas")?,
                 means: read_quantities(&t, row)?,
-                drift: [read_drift(&t, row, "n_pp")?, read_drift(&t, row, "n_pb")?],
+                drift: [read_drift(&t, row, &DRIFT_COLUMNS[..3])?, read_drift(&t, row, &DRIFT_COLUMNS[3..6])?],
             });
         }
         Ok(Points { axes, rows })
@@ -373,12 +374,8 @@ point,crosslinks.k,r,e_pp,e_pb,k_cl,tau_g,e_a,scheme,replicas,steady_replicas,n_
             .replace(",scheme,", ",scheme,bond,")
             .replace(",ssa,", ",ssa,harmonic,")
             .replace(",paper,", ",paper,harmonic,");
-        let mut lines = bond.lines().map(|l| l.split(',').map(String::from).collect::<Vec<_>>());
-        let header = lines.next().unwrap();
-        let rows: Vec<Vec<String>> = lines.collect();
-        let mut out = vec![header.clone()];
-        out.extend(rows);
-        match header.iter().position(|c| c == "t_steady") {
+        let mut out: Vec<Vec<String>> = bond.lines().map(|l| l.split(',').map(String::from).collect()).collect();
+        match out[0].iter().position(|c| c == "t_steady") {
             Some(k) => out.iter_mut().enumerate().for_each(|(i, l)| {
                 let cells = if i == 0 { ["change_n_pp", "change_n_pb"] } else { ["NaN", "NaN"] };
                 l.splice(k + 1..k + 1, cells.map(String::from));
