@@ -19,6 +19,11 @@ are used. It prints, in markdown:
    depletion alone predicts, the observed change (error from the four counts' errors), and
    their ratio: 1 where depletion explains the shift. The bead counts come from the points'
    first run's summary.json (`build`).
+2c. The model's energy dependence alone: at fixed r the two-channel log-odds ln(x / (1 − x)) is
+   E_e,pp − E_e,pb plus a function of r, so between two points at the same r that differ in one
+   channel's energy it must change by exactly ΔE_e,pp − ΔE_e,pb, whatever α, β and r0 are. The
+   observed change (error from the two x errors through d logit = dx / (x (1 − x))) against
+   that.
 3. The crossover r* (x = 1/2) of each energy pair, interpolated linearly in r between the two
    points that bracket it (none when x stays on one side of 1/2).
 4. One two-channel fit over every point (`biofilm fit two-channel`, whose weights w = exp(E_e)
@@ -78,6 +83,11 @@ def point(r, source, study):
         "drifts": r.get("steady_point") == "false",
         "source": source,
     }
+
+
+def logit(x):
+    """ln(x / (1 − x)): the two-channel model's log-odds, ln(w_pp / w_pb) + α ln(r0 − r) − β ln r."""
+    return math.log(x / (1.0 - x))
 
 
 def crossover(points):
@@ -146,6 +156,23 @@ def main():
             taken = " / ".join(f"{(q['polymer'] - f) / q['polymer']:.0%}" for q, f in zip((p, ref), free))
             print(f"| {r:g} | {e[0]:g} | {taken} | {predicted:.2f} | {observed:.2f} ± {observed * rel:.2f} "
                   f"| {observed / predicted:.2f} ± {observed / predicted * rel:.2f} |")
+
+    print()
+    print("| r | E_e,pp, E_e,pb: from → to | Δ logit x observed | model: ΔE_e,pp − ΔE_e,pb | z |")
+    print("|---|---|---|---|---|")
+    for r in rs:
+        here = sorted((p for p in points if p["r"] == r), key=lambda p: (p["e_pp"], p["e_pb"]))
+        for i, a in enumerate(here):
+            for b in here[i + 1 :]:
+                if (a["e_pp"] != b["e_pp"]) == (a["e_pb"] != b["e_pb"]):
+                    continue  # only pairs that differ in one channel's energy
+                if not all(0 < q["x"] < 1 and q["x_err"] > 0 for q in (a, b)):
+                    continue
+                observed = logit(b["x"]) - logit(a["x"])
+                err = math.hypot(*(q["x_err"] / (q["x"] * (1 - q["x"])) for q in (a, b)))
+                model = (b["e_pp"] - a["e_pp"]) - (b["e_pb"] - a["e_pb"])
+                print(f"| {r:g} | {a['e_pp']:g}, {a['e_pb']:g} → {b['e_pp']:g}, {b['e_pb']:g} | "
+                      f"{observed:+.2f} ± {err:.2f} | {model:+g} | {(observed - model) / err:+.1f} |")
 
     fits = os.path.join(fig3, "fits")
     os.makedirs(fits, exist_ok=True)
