@@ -45,10 +45,9 @@ SEED = 20261223
 
 
 def selected(row):
-    """Whether a points.csv row belongs to the scan: E_e,pp = 4, K_CL = 30, harmonic, ssa, E_a = 4."""
+    """Whether a points.csv row belongs to the scan: K_CL = 30, harmonic, ssa, E_a = 4."""
     return (
-        float(row["e_pp"]) == 4.0
-        and float(row["k_cl"]) == 30.0
+        float(row["k_cl"]) == 30.0
         and row["bond"] == "harmonic"
         and row["scheme"] == "ssa"
         and float(row["e_a"]) == 4.0
@@ -85,56 +84,68 @@ def replay(run, times):
     return per_bact, per_pair
 
 
+CHANNELS = ("pp", "pb")
+
+
 def load_run(run):
     cfg = tomllib.load(open(os.path.join(run, "config.toml"), "rb"))
     t0 = cfg["run"]["equilibration"]
     rows = [r for r in csv.DictReader(open(os.path.join(run, "timeseries.csv"))) if float(r["time"]) > t0]
     times = np.array([float(r["time"]) for r in rows])
-    n_pb = np.array([float(r["n_pb"]) for r in rows])
+    n = {c: np.array([float(r[f"n_{c}"]) for r in rows]) for c in CHANNELS}
     if not os.path.exists(os.path.join(run, "events.csv")):
-        return {"n": n_pb, "bact": None, "pair": None}
+        return n | {"bact": None, "pair": None}
     per_bact, per_pair = replay(run, times)
-    mismatch = int(np.sum(per_bact.sum(axis=1) != n_pb))
+    mismatch = int(np.sum(per_bact.sum(axis=1) != n["pb"]))
     if mismatch:
         sys.exit(f"{run}: the replayed events give another n_pb than timeseries.csv at {mismatch} samples")
-    return {"n": n_pb, "bact": per_bact, "pair": per_pair}
+    return n | {"bact": per_bact, "pair": per_pair}
 
 
-def fano(runs):
-    """⟨N_pb⟩ and Var/⟨N_pb⟩ pooled over runs of equal length."""
-    n = np.concatenate([r["n"] for r in runs])
+def fano(series):
+    """⟨N⟩ and Var/⟨N⟩ pooled over runs of equal length (variance about the pooled mean)."""
+    n = np.concatenate(series)
     m = n.mean()
     return m, n.var() / m if m > 0 else float("nan")
 
 
-def point_stats(runs, rng):
-    m, f = fano(runs)
-    boot = []
-    for _ in range(BOOTSTRAP):
-        pick = rng.integers(0, len(runs), len(runs))
-        boot.append(fano([runs[i] for i in pick]))
-    boot = np.array(boot)
-    within = np.mean([r["n"].var() / r["n"].mean() for r in runs if r["n"].mean() > 0])
-    f_bact = contacts = block = float("nan")
-    if all(r["bact"] is not None for r in runs):
-        bact = np.concatenate([r["bact"] for r in runs])
-        f_bact = bact.var(axis=0).sum() / m
-        pairs = np.concatenate([r["pair"].ravel() for r in runs])
-        pairs = pairs[pairs > 0]
-        if len(pairs):
-            contacts, block = pairs.mean(), (pairs**2).mean() / pairs.mean()
+def channel_stats(runs, c, picks):
+    m, f = fano([r[c] for r in runs])
+    boot = np.array([fano([runs[i][c] for i in pick]) for pick in picks])
     return {
         "m": m,
         "ln_m": np.log(m),
         "f": f,
         "ln_m_boot": np.log(boot[:, 0]),
         "f_boot": boot[:, 1],
-        "within": within,
-        "f_bact": f_bact,
-        "contacts": contacts,
-        "block": block,
-        "replicas": len(runs),
+        "within": np.mean([r[c].var() / r[c].mean() for r in runs if r[c].mean() > 0]),
     }
+
+
+def point_stats(runs, rng):
+    picks = [rng.integers(0, len(runs), len(runs)) for _ in range(BOOTSTRAP)]
+    out = {c: channel_stats(runs, c, picks) for c in CHANNELS}
+    f_bact = contacts = block = float("nan")
+    if all(r["bact"] is not None for r in runs):
+        bact = np.concatenate([r["bact"] for r in runs])
+        f_bact = bact.var(axis=0).sum() / out["pb"]["m"]
+        pairs = np.concatenate([r["pair"].ravel() for r in runs])
+        pairs = pairs[pairs > 0]
+        if len(pairs):
+            contacts, block = pairs.mean(), (pairs**2).mean() / pairs.mean()
+    return out | {"f_bact": f_bact, "contacts": contacts, "block": block, "replicas": len(runs)}
+
+
+def series(points, c):
+    """Per (r, the other channel's energy): this channel's energies, in order, when two or more."""
+    groups = {}
+    for (r, e_pp, e_pb) in points:
+        e, other = (e_pp, e_pb) if c == "pp" else (e_pb, e_pp)
+        groups.setdefault((r, other), []).append(e)
+    for (r, other), es in sorted(groups.items()):
+        if len(es) >= 2:
+            key = (lambda e: (r, e, other)) if c == "pp" else (lambda e: (r, other, e))
+            yield r, other, sorted(es), key
 
 
 def main():
@@ -153,48 +164,49 @@ def main():
                 if os.path.exists(os.path.join(run, "summary.json"))
             ]
             if len(runs) >= 2:
-                points[(float(row["r"]), float(row["e_pb"]))] = point_stats(runs, rng) | {"from": d}
+                key = (float(row["r"]), float(row["e_pp"]), float(row["e_pb"]))
+                points[key] = point_stats(runs, rng) | {"from": d}
 
-    print("| r | E_e,pb | replicas | ⟨N_pb⟩ | F pooled | F inside runs | F_bact | contacts per anchored pair | ⟨m²⟩/⟨m⟩ | from |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for (r, e), p in sorted(points.items()):
-        print(
-            f"| {r:g} | {e:g} | {p['replicas']} | {p['m']:.2f} ± {p['m'] * p['ln_m_boot'].std():.2f} | "
-            f"{p['f']:.2f} ± {p['f_boot'].std():.2f} | {p['within']:.2f} | {p['f_bact']:.2f} | "
-            f"{p['contacts']:.2f} | {p['block']:.2f} | {p['from']} |"
-        )
-
-    print()
-    print("| r | E_e,pb from → to | slope of ln⟨N_pb⟩ | mean F at the ends | difference | z |")
-    print("|---|---|---|---|---|---|")
-    for r in sorted({r for r, _ in points}):
-        es = sorted(e for rr, e in points if rr == r)
-        for e1, e2 in zip(es, es[1:]):
-            a, b = points[(r, e1)], points[(r, e2)]
-            de = e2 - e1
-            slope = (b["ln_m"] - a["ln_m"]) / de
-            mean_f = 0.5 * (a["f"] + b["f"])
-            d_boot = (b["ln_m_boot"] - a["ln_m_boot"]) / de - 0.5 * (a["f_boot"] + b["f_boot"])
-            err = d_boot.std()
-            print(f"| {r:g} | {e1:g} → {e2:g} | {slope:.2f} | {mean_f:.2f} | {slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} |")
+    print("| r | E_e,pp | E_e,pb | replicas | ⟨N_pp⟩ | F_pp pooled | F_pp inside runs | ⟨N_pb⟩ | F_pb pooled "
+          "| F_pb inside runs | F_bact | contacts per anchored pair | ⟨m²⟩/⟨m⟩ | from |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (r, e_pp, e_pb), p in sorted(points.items()):
+        cells = []
+        for c in CHANNELS:
+            q = p[c]
+            cells.append(f"{q['m']:.2f} ± {q['m'] * q['ln_m_boot'].std():.2f} | {q['f']:.2f} ± {q['f_boot'].std():.2f} "
+                         f"| {q['within']:.2f}")
+        print(f"| {r:g} | {e_pp:g} | {e_pb:g} | {p['replicas']} | " + " | ".join(cells)
+              + f" | {p['f_bact']:.2f} | {p['contacts']:.2f} | {p['block']:.2f} | {p['from']} |")
 
     print()
-    print("| r | E_e,pb range | ln⟨N_pb⟩ change | ∫ F dE (trapezoid) | z | single-bond weight alone |")
-    print("|---|---|---|---|---|---|")
-    for r in sorted({r for r, _ in points}):
-        es = sorted(e for rr, e in points if rr == r)
-        if len(es) < 2:
-            continue
-        pts = [points[(r, e)] for e in es]
-        change = pts[-1]["ln_m"] - pts[0]["ln_m"]
-        boot_change = pts[-1]["ln_m_boot"] - pts[0]["ln_m_boot"]
-        integral = sum(0.5 * (a["f"] + b["f"]) * (e2 - e1) for a, b, e1, e2 in zip(pts, pts[1:], es, es[1:]))
-        boot_int = sum(0.5 * (a["f_boot"] + b["f_boot"]) * (e2 - e1) for a, b, e1, e2 in zip(pts, pts[1:], es, es[1:]))
-        err = (boot_change - boot_int).std()
-        print(
-            f"| {r:g} | {es[0]:g} → {es[-1]:g} | {change:.2f} ± {boot_change.std():.2f} | "
-            f"{integral:.2f} ± {boot_int.std():.2f} | {(change - integral) / err:+.1f} | {es[-1] - es[0]:g} |"
-        )
+    print("| channel | r | other E_e | E_e from → to | slope of ln⟨N⟩ | mean F at the ends | difference | z |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in CHANNELS:
+        for r, other, es, key in series(points, c):
+            for e1, e2 in zip(es, es[1:]):
+                a, b = points[key(e1)][c], points[key(e2)][c]
+                de = e2 - e1
+                slope = (b["ln_m"] - a["ln_m"]) / de
+                mean_f = 0.5 * (a["f"] + b["f"])
+                err = ((b["ln_m_boot"] - a["ln_m_boot"]) / de - 0.5 * (a["f_boot"] + b["f_boot"])).std()
+                print(f"| {c} | {r:g} | {other:g} | {e1:g} → {e2:g} | {slope:.2f} | {mean_f:.2f} | "
+                      f"{slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} |")
+
+    print()
+    print("| channel | r | other E_e | E_e range | ln⟨N⟩ change | ∫ F dE (trapezoid) | z | single-bond weight alone |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in CHANNELS:
+        for r, other, es, key in series(points, c):
+            pts = [points[key(e)][c] for e in es]
+            steps = list(zip(pts, pts[1:], es, es[1:]))
+            change = pts[-1]["ln_m"] - pts[0]["ln_m"]
+            boot_change = pts[-1]["ln_m_boot"] - pts[0]["ln_m_boot"]
+            integral = sum(0.5 * (a["f"] + b["f"]) * (e2 - e1) for a, b, e1, e2 in steps)
+            boot_int = sum(0.5 * (a["f_boot"] + b["f_boot"]) * (e2 - e1) for a, b, e1, e2 in steps)
+            err = (boot_change - boot_int).std()
+            print(f"| {c} | {r:g} | {other:g} | {es[0]:g} → {es[-1]:g} | {change:.2f} ± {boot_change.std():.2f} | "
+                  f"{integral:.2f} ± {boot_int.std():.2f} | {(change - integral) / err:+.1f} | {es[-1] - es[0]:g} |")
 
 
 if __name__ == "__main__":
