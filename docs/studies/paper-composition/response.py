@@ -1,36 +1,40 @@
 #!/usr/bin/env python3
-"""The fluctuation–response test of the p–b binding energy (issue 14, items 4–5).
+"""The fluctuation–response test of the binding energies (issue 14, items 4–5).
 
-Where the crosslink kinetics keeps detailed balance, the stationary state weighs every p–b
-crosslink by exp(E_e,pb − U(l)) (U the bond energy K (l − l0)², energies in kBT), so
+Where the crosslink kinetics keeps detailed balance, the stationary state weighs every crosslink
+of a channel (p–p or p–b) by exp(E_e − U(l)) (U the bond energy K (l − l0)², energies in kBT), so
+for either channel, the other channel's energy held,
 
-    d ln⟨N_pb⟩ / dE_e,pb = Var(N_pb) / ⟨N_pb⟩ = F        (the Fano factor of N_pb)
+    d ln⟨N⟩ / dE_e = Var(N) / ⟨N⟩ = F        (the Fano factor of that channel's count)
 
 holds exactly, whatever the crosslinks do to the chains. Two things follow. (a) The slope of
-ln N_pb between runs at neighbouring energies must equal the Fano factor measured inside them:
+ln⟨N⟩ between runs at neighbouring energies must equal the Fano factor measured inside them:
 a test of the whole coupled kinetics and dynamics, not of one crosslink at a fixed distance.
 (b) Independent binding sites give F = Σ p(1 − p) / Σ p ≤ 1; F > 1 needs positively correlated
-binding, which is what makes N_pb move faster with E_e,pb than the single-bond weight exp(E_e).
+binding, which is what makes N move faster with E_e than the single-bond weight exp(E_e).
 
-It reads every point with E_e,pp = 4, K_CL = 30, the harmonic bond, the SSA and E_a = 4 from
-the sweep directories given (the Fig. 3 scan's E_e,pb = 2 and 6, the Fig. 2 scan's 4, and
-response-16's 3 and 5), groups them by r, and prints, in markdown:
+It reads every point with K_CL = 30, the harmonic bond, the SSA and E_a = 4 from the sweep
+directories given (fig3-ssa-16, fig2-ssa-16's K_CL = 30 case, response-16, response-pp-16),
+and prints, in markdown:
 
-1. Per point: ⟨N_pb⟩ and F pooled over the production samples of all replicas (mean and
-   variance about the pooled mean), with errors from a bootstrap over replicas; F inside each
-   run alone (the mean of the runs' own Fano factors, blind to a slow mode the runs do not
-   sample); F_bact = Σ_b Var(n_b) / ⟨N_pb⟩, the part from each bacterium's own count (the rest
-   is the covariance between bacteria); the mean contacts per anchored (chain, bacterium) pair
-   and ⟨m²⟩/⟨m⟩, the Fano factor if whole anchorings came and went as blocks. Per-bacterium and
-   per-pair counts come from replaying each run's events.csv (each event at its `applied`
-   time), checked sample by sample against timeseries.csv's n_pb; events.csv is not committed
-   (.gitignore), so these three columns read "nan" on a machine that did not run the point.
-2. Between neighbouring energies: the slope of ln⟨N_pb⟩ against the trapezoid mean of F at the
-   two ends (exact when ln⟨N_pb⟩ is quadratic in E), their difference in units of its error.
-3. Over the whole range: ln(⟨N_pb⟩ last / first) against the trapezoid integral of F, and
-   against the single-bond weight alone (the energy difference).
+1. Per point: ⟨N⟩ and F of both channels, pooled over the production samples of all replicas
+   (mean and variance about the pooled mean), with jackknife errors over replicas (leave one
+   out); F inside each run alone (the mean of the runs' own Fano factors, blind to a slow mode
+   the runs do not sample); for p–b, F_bact = Σ_b Var(n_b) / ⟨N_pb⟩, the part from each
+   bacterium's own count (the rest is the covariance between bacteria), the mean contacts per
+   anchored (chain, bacterium) pair and ⟨m²⟩/⟨m⟩, the Fano factor if whole anchorings came and
+   went as blocks. Per-bacterium and per-pair counts come from replaying each run's events.csv
+   (each event at its `applied` time), checked sample by sample against timeseries.csv's n_pb;
+   events.csv is not committed (.gitignore), so these three columns read "nan" on a machine
+   that did not run the point.
+2. Per channel, between neighbouring energies at the same r and the same other energy: the
+   slope of ln⟨N⟩ against the trapezoid mean of F at the two ends (exact when ln⟨N⟩ is
+   quadratic in E), their difference and its error (the points are independent, so the
+   jackknife variances of their parts add).
+3. Over each whole range: the change of ln⟨N⟩ against the trapezoid integral of F, and against
+   the single-bond weight alone (the energy difference).
 
-numpy only. Usage: python3 response.py SWEEP_DIR... (e.g. fig3-ssa-16 fig2-ssa-16 response-16)
+numpy only. Usage: python3 response.py SWEEP_DIR...
 """
 import csv
 import glob
@@ -39,10 +43,6 @@ import sys
 import tomllib
 
 import numpy as np
-
-BOOTSTRAP = 2000
-SEED = 20261223
-
 
 def selected(row):
     """Whether a points.csv row belongs to the scan: K_CL = 30, harmonic, ssa, E_a = 4."""
@@ -109,22 +109,33 @@ def fano(series):
     return m, n.var() / m if m > 0 else float("nan")
 
 
-def channel_stats(runs, c, picks):
+def channel_stats(runs, c):
     m, f = fano([r[c] for r in runs])
-    boot = np.array([fano([runs[i][c] for i in pick]) for pick in picks])
+    # Leave-one-replica-out values, for jackknife errors of any linear combination.
+    jack = np.array([fano([r[c] for k, r in enumerate(runs) if k != i]) for i in range(len(runs))])
     return {
         "m": m,
         "ln_m": np.log(m),
         "f": f,
-        "ln_m_boot": np.log(boot[:, 0]),
-        "f_boot": boot[:, 1],
+        "ln_m_jack": np.log(jack[:, 0]),
+        "f_jack": jack[:, 1],
         "within": np.mean([r[c].var() / r[c].mean() for r in runs if r[c].mean() > 0]),
     }
 
 
-def point_stats(runs, rng):
-    picks = [rng.integers(0, len(runs), len(runs)) for _ in range(BOOTSTRAP)]
-    out = {c: channel_stats(runs, c, picks) for c in CHANNELS}
+def jack_var(values):
+    """Jackknife variance from leave-one-out values."""
+    n = len(values)
+    return (n - 1) / n * np.sum((values - values.mean()) ** 2)
+
+
+def combination_err(terms):
+    """Error of Σ (a ln⟨N⟩ + b F) over independent points: terms are (point stats, a, b)."""
+    return np.sqrt(sum(jack_var(a * q["ln_m_jack"] + b * q["f_jack"]) for q, a, b in terms))
+
+
+def point_stats(runs):
+    out = {c: channel_stats(runs, c) for c in CHANNELS}
     f_bact = contacts = block = float("nan")
     if all(r["bact"] is not None for r in runs):
         bact = np.concatenate([r["bact"] for r in runs])
@@ -152,7 +163,6 @@ def main():
     dirs = sys.argv[1:]
     if not dirs:
         sys.exit(__doc__)
-    rng = np.random.default_rng(SEED)
     points = {}
     for d in dirs:
         for row in csv.DictReader(open(os.path.join(d, "points.csv"))):
@@ -165,7 +175,7 @@ def main():
             ]
             if len(runs) >= 2:
                 key = (float(row["r"]), float(row["e_pp"]), float(row["e_pb"]))
-                points[key] = point_stats(runs, rng) | {"from": d}
+                points[key] = point_stats(runs) | {"from": d}
 
     print("| r | E_e,pp | E_e,pb | replicas | ⟨N_pp⟩ | F_pp pooled | F_pp inside runs | ⟨N_pb⟩ | F_pb pooled "
           "| F_pb inside runs | F_bact | contacts per anchored pair | ⟨m²⟩/⟨m⟩ | from |")
@@ -174,7 +184,8 @@ def main():
         cells = []
         for c in CHANNELS:
             q = p[c]
-            cells.append(f"{q['m']:.2f} ± {q['m'] * q['ln_m_boot'].std():.2f} | {q['f']:.2f} ± {q['f_boot'].std():.2f} "
+            cells.append(f"{q['m']:.2f} ± {q['m'] * np.sqrt(jack_var(q['ln_m_jack'])):.2f} | "
+                         f"{q['f']:.2f} ± {np.sqrt(jack_var(q['f_jack'])):.2f} "
                          f"| {q['within']:.2f}")
         print(f"| {r:g} | {e_pp:g} | {e_pb:g} | {p['replicas']} | " + " | ".join(cells)
               + f" | {p['f_bact']:.2f} | {p['contacts']:.2f} | {p['block']:.2f} | {p['from']} |")
@@ -189,7 +200,7 @@ def main():
                 de = e2 - e1
                 slope = (b["ln_m"] - a["ln_m"]) / de
                 mean_f = 0.5 * (a["f"] + b["f"])
-                err = ((b["ln_m_boot"] - a["ln_m_boot"]) / de - 0.5 * (a["f_boot"] + b["f_boot"])).std()
+                err = combination_err([(a, -1 / de, -0.5), (b, 1 / de, -0.5)])
                 print(f"| {c} | {r:g} | {other:g} | {e1:g} → {e2:g} | {slope:.2f} | {mean_f:.2f} | "
                       f"{slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} |")
 
@@ -201,12 +212,16 @@ def main():
             pts = [points[key(e)][c] for e in es]
             steps = list(zip(pts, pts[1:], es, es[1:]))
             change = pts[-1]["ln_m"] - pts[0]["ln_m"]
-            boot_change = pts[-1]["ln_m_boot"] - pts[0]["ln_m_boot"]
             integral = sum(0.5 * (a["f"] + b["f"]) * (e2 - e1) for a, b, e1, e2 in steps)
-            boot_int = sum(0.5 * (a["f_boot"] + b["f_boot"]) * (e2 - e1) for a, b, e1, e2 in steps)
-            err = (boot_change - boot_int).std()
-            print(f"| {c} | {r:g} | {other:g} | {es[0]:g} → {es[-1]:g} | {change:.2f} ± {boot_change.std():.2f} | "
-                  f"{integral:.2f} ± {boot_int.std():.2f} | {(change - integral) / err:+.1f} | {es[-1] - es[0]:g} |")
+            # F weights of the trapezoid: half of each neighbouring step.
+            w = [0.5 * ((es[k] - es[k - 1]) if k > 0 else 0) + 0.5 * ((es[k + 1] - es[k]) if k + 1 < len(es) else 0)
+                 for k in range(len(es))]
+            a_ln = [-1.0 if k == 0 else 1.0 if k == len(es) - 1 else 0.0 for k in range(len(es))]
+            err = combination_err([(q, a, -wk) for q, a, wk in zip(pts, a_ln, w)])
+            err_change = combination_err([(pts[0], -1, 0), (pts[-1], 1, 0)])
+            err_int = combination_err([(q, 0, wk) for q, wk in zip(pts, w)])
+            print(f"| {c} | {r:g} | {other:g} | {es[0]:g} → {es[-1]:g} | {change:.2f} ± {err_change:.2f} | "
+                  f"{integral:.2f} ± {err_int:.2f} | {(change - integral) / err:+.1f} | {es[-1] - es[0]:g} |")
 
 
 if __name__ == "__main__":
