@@ -31,6 +31,10 @@ are used. It prints, in markdown:
    from (r0 − r*)^α / r*^β = exp(E_e,pb − E_e,pp), with its 95 % bootstrap interval. The table,
    the fit's JSON and its plot are written to FIG3/fits/.
 
+5. Each energy pair alone (the paper's Fig. 3(b), α against E_e): `biofilm fit two-channel
+   --r0-fixed` on its points (three r leave one degree of freedom with r0 = 1), α and β with
+   95 % profile intervals; tables and JSON in FIG3/fits/pair-*.
+
 Standard library only. Usage: python3 energies.py FIG3 FIG2 [BIOFILM_BINARY]
 """
 import csv
@@ -229,6 +233,38 @@ def main():
                     cells.append(f"{q['value']:.2f} [{lo}, {hi}]")
             cells.append(f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})")
             print(f"| {v} | " + " | ".join(cells) + " |")
+    per_pair_fits(points, fits, exe)
+
+
+def per_pair_fits(points, fits, exe):
+    """The paper's Fig. 3(b): α and β of each energy pair alone (r0 = 1; three r leave one degree
+    of freedom), with 95 % profile-likelihood intervals."""
+    print()
+    print("| E_e,pp | E_e,pb | α (r0 = 1) | β (r0 = 1) | χ²/dof |")
+    print("|---|---|---|---|---|")
+    for e in sorted({(p["e_pp"], p["e_pb"]) for p in points}, key=lambda e: (e[0] != e[1], e)):
+        mine = sorted((p for p in points if (p["e_pp"], p["e_pb"]) == e), key=lambda p: p["r"])
+        table = os.path.join(fits, f"pair-{e[0]:g}-{e[1]:g}.csv")
+        with open(table, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["r", "x", "x_err", "e_pp", "e_pb"])
+            for p in mine:
+                w.writerow([p["r"], p["x"], p["x_err"], p["e_pp"], p["e_pb"]])
+        run = subprocess.run([exe, "fit", "two-channel", table, "--r0-fixed", "--bootstrap", "0"],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+            print(f"| {e[0]:g} | {e[1]:g} | refused: {why} | | |")
+            continue
+        with open(table.replace(".csv", ".json"), "w") as f:
+            f.write(run.stdout)
+        fit = json.loads(run.stdout)["fit"]["r0_one"]
+        cells = []
+        for name in ("alpha", "beta"):
+            q = next(q for q in fit["parameters"] if q["name"] == name)
+            lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
+            cells.append(f"{q['value']:.2f} [{lo}, {hi}]")
+        print(f"| {e[0]:g} | {e[1]:g} | " + " | ".join(cells) + f" | {fit['chi2_per_dof']:.2f} ({fit['dof']}) |")
 
 
 if __name__ == "__main__":
