@@ -34,7 +34,9 @@ and prints, in markdown:
 3. Over each whole range: the change of ln⟨N⟩ against the trapezoid integral of F, and against
    the single-bond weight alone (the energy difference).
 
-numpy only. Usage: python3 response.py SWEEP_DIR...
+4. With --plot FILE.svg: ln⟨N⟩ against E_e per series, with a bar of slope F through each point.
+
+numpy only. Usage: python3 response.py SWEEP_DIR... [--plot FILE.svg]
 """
 import csv
 import glob
@@ -155,12 +157,72 @@ def series(points, c):
         groups.setdefault((r, other), []).append(e)
     for (r, other), es in sorted(groups.items()):
         if len(es) >= 2:
-            key = (lambda e: (r, e, other)) if c == "pp" else (lambda e: (r, other, e))
+            if c == "pp":
+                key = lambda e, r=r, other=other: (r, e, other)  # noqa: E731 (bound now, not late)
+            else:
+                key = lambda e, r=r, other=other: (r, other, e)  # noqa: E731
             yield r, other, sorted(es), key
 
 
+def plot(points, path):
+    """SVG: ln⟨N⟩ against E_e for each series, with a segment of slope F through each point, the
+    slope the fluctuation–response identity says the curve must have there."""
+    W, H, M, LEGEND = 760, 420, 60, 100
+    panels = [(c, list(series(points, c))) for c in CHANNELS]
+    colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H + LEGEND}" font-family="sans-serif" '
+           'font-size="12">',
+           '<rect width="100%" height="100%" fill="white"/>']
+    pw = (W - 3 * M) / 2
+    for k, (c, groups) in enumerate(panels):
+        x0 = M + k * (pw + M)
+        ys = [points[key(e)][c]["ln_m"] for _, _, es, key in groups for e in es]
+        if not ys:
+            continue
+        lo, hi = min(ys) - 0.5, max(ys) + 0.5
+        es_all = [e for _, _, es, _ in groups for e in es]
+        elo, ehi = min(es_all) - 0.5, max(es_all) + 0.5
+        X = lambda e: x0 + (e - elo) / (ehi - elo) * pw
+        Y = lambda y: H - M - (y - lo) / (hi - lo) * (H - 2 * M)
+        out.append(f'<rect x="{x0}" y="{M}" width="{pw}" height="{H - 2 * M}" fill="none" stroke="black"/>')
+        out.append(f'<text x="{x0 + pw / 2}" y="{H - M + 35}" text-anchor="middle">E_e,{c} (kBT)</text>')
+        out.append(f'<text x="{x0 - 40}" y="{H / 2}" transform="rotate(-90 {x0 - 40} {H / 2})" '
+                   f'text-anchor="middle">ln ⟨N_{c}⟩</text>')
+        for e in range(int(np.ceil(elo)), int(np.floor(ehi)) + 1):
+            out.append(f'<text x="{X(e)}" y="{H - M + 16}" text-anchor="middle">{e}</text>')
+        for t in range(int(np.ceil(lo)), int(np.floor(hi)) + 1):
+            out.append(f'<text x="{x0 - 6}" y="{Y(t) + 4}" text-anchor="end">{t}</text>')
+        for g, (r, other, es, key) in enumerate(groups):
+            col = colours[g % len(colours)]
+            pts = [(e, points[key(e)][c]) for e in es]
+            out.append('<polyline fill="none" stroke="{}" stroke-dasharray="4 3" points="{}"/>'.format(
+                col, " ".join(f"{X(e):.1f},{Y(q['ln_m']):.1f}" for e, q in pts)))
+            for e, q in pts:
+                err = np.sqrt(jack_var(q["ln_m_jack"]))
+                out.append(f'<line x1="{X(e):.1f}" y1="{Y(q["ln_m"] - err):.1f}" x2="{X(e):.1f}" '
+                           f'y2="{Y(q["ln_m"] + err):.1f}" stroke="{col}"/>')
+                out.append(f'<circle cx="{X(e):.1f}" cy="{Y(q["ln_m"]):.1f}" r="3" fill="{col}"/>')
+                d = 0.3
+                out.append(f'<line x1="{X(e - d):.1f}" y1="{Y(q["ln_m"] - d * q["f"]):.1f}" x2="{X(e + d):.1f}" '
+                           f'y2="{Y(q["ln_m"] + d * q["f"]):.1f}" stroke="{col}" stroke-width="3" opacity="0.6"/>')
+            out.append(f'<text x="{x0 + 8}" y="{H - M + 60 + 15 * g}" fill="{col}">r = {r:g}, other E_e = {other:g}</text>')
+    out.append(f'<text x="{W / 2}" y="{M / 2}" text-anchor="middle">points: ln⟨N⟩ (replicas pooled); '
+               'bars: slope F = Var/⟨N⟩ measured there</text>')
+    out.append("</svg>")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write("\n".join(out) + "\n")
+    os.replace(tmp, path)
+
+
 def main():
-    dirs = sys.argv[1:]
+    args = sys.argv[1:]
+    svg = None
+    if "--plot" in args:
+        k = args.index("--plot")
+        svg = args[k + 1]
+        args = args[:k] + args[k + 2 :]
+    dirs = args
     if not dirs:
         sys.exit(__doc__)
     points = {}
@@ -222,6 +284,8 @@ def main():
             err_int = combination_err([(q, 0, wk) for q, wk in zip(pts, w)])
             print(f"| {c} | {r:g} | {other:g} | {es[0]:g} → {es[-1]:g} | {change:.2f} ± {err_change:.2f} | "
                   f"{integral:.2f} ± {err_int:.2f} | {(change - integral) / err:+.1f} | {es[-1] - es[0]:g} |")
+    if svg:
+        plot(points, svg)
 
 
 if __name__ == "__main__":
