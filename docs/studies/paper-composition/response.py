@@ -30,7 +30,8 @@ and prints, in markdown:
 2. Per channel, between neighbouring energies at the same r and the same other energy: the
    slope of ln⟨N⟩ against the trapezoid mean of F at the two ends (exact when ln⟨N⟩ is
    quadratic in E), their difference and its error (the points are independent, so the
-   jackknife variances of their parts add).
+   jackknife variances of their parts add); the same with the F inside runs, which leaves out
+   the spread between replicas that the pooled F counts.
 3. Over each whole range: the change of ln⟨N⟩ against the trapezoid integral of F, and against
    the single-bond weight alone (the energy difference).
 
@@ -121,7 +122,8 @@ def channel_stats(runs, c):
         "f": f,
         "ln_m_jack": np.log(jack[:, 0]),
         "f_jack": jack[:, 1],
-        "within": np.mean([r[c].var() / r[c].mean() for r in runs if r[c].mean() > 0]),
+        "within": np.mean(own := [r[c].var() / r[c].mean() if r[c].mean() > 0 else np.nan for r in runs]),
+        "within_jack": np.array([np.mean([v for k, v in enumerate(own) if k != i]) for i in range(len(runs))]),
     }
 
 
@@ -131,9 +133,10 @@ def jack_var(values):
     return (n - 1) / n * np.sum((values - values.mean()) ** 2)
 
 
-def combination_err(terms):
-    """Error of Σ (a ln⟨N⟩ + b F) over independent points: terms are (point stats, a, b)."""
-    return np.sqrt(sum(jack_var(a * q["ln_m_jack"] + b * q["f_jack"]) for q, a, b in terms))
+def combination_err(terms, f="f_jack"):
+    """Error of Σ (a ln⟨N⟩ + b F) over independent points: terms are (point stats, a, b); `f`
+    names which F's leave-one-out values to use (pooled or inside runs)."""
+    return np.sqrt(sum(jack_var(a * q["ln_m_jack"] + b * q[f]) for q, a, b in terms))
 
 
 def point_stats(runs):
@@ -253,8 +256,9 @@ def main():
               + f" | {p['f_bact']:.2f} | {p['contacts']:.2f} | {p['block']:.2f} | {p['from']} |")
 
     print()
-    print("| channel | r | other E_e | E_e from → to | slope of ln⟨N⟩ | mean F at the ends | difference | z |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| channel | r | other E_e | E_e from → to | slope of ln⟨N⟩ | mean F at the ends | difference | z "
+          "| mean F inside runs | difference | z |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for c in CHANNELS:
         for r, other, es, key in series(points, c):
             for e1, e2 in zip(es, es[1:]):
@@ -263,8 +267,11 @@ def main():
                 slope = (b["ln_m"] - a["ln_m"]) / de
                 mean_f = 0.5 * (a["f"] + b["f"])
                 err = combination_err([(a, -1 / de, -0.5), (b, 1 / de, -0.5)])
+                mean_in = 0.5 * (a["within"] + b["within"])
+                err_in = combination_err([(a, -1 / de, -0.5), (b, 1 / de, -0.5)], "within_jack")
                 print(f"| {c} | {r:g} | {other:g} | {e1:g} → {e2:g} | {slope:.2f} | {mean_f:.2f} | "
-                      f"{slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} |")
+                      f"{slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} | {mean_in:.2f} | "
+                      f"{slope - mean_in:+.2f} ± {err_in:.2f} | {(slope - mean_in) / err_in:+.1f} |")
 
     print()
     print("| channel | r | other E_e | E_e range | ln⟨N⟩ change | ∫ F dE (trapezoid) | z | single-bond weight alone |")
