@@ -181,23 +181,8 @@ def main():
     fits = os.path.join(fig3, "fits")
     os.makedirs(fits, exist_ok=True)
     table = os.path.join(fits, "all-energies.csv")
-    with open(table, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["r", "x", "x_err", "e_pp", "e_pb"])
-        for p in sorted(points, key=lambda p: (p["e_pp"], p["e_pb"], p["r"])):
-            w.writerow([p["r"], p["x"], p["x_err"], p["e_pp"], p["e_pb"]])
-    run = subprocess.run(
-        [exe, "fit", "two-channel", table, "--bootstrap", "1000", "--plot", table.replace(".csv", ".svg")],
-        capture_output=True,
-        text=True,
-    )
-    fit = None
-    if run.returncode == 0:
-        with open(table.replace(".csv", ".json"), "w") as f:
-            f.write(run.stdout)
-        fit = json.loads(run.stdout)["fit"]
-    else:
-        why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+    fit, why = fit_table(table, points, exe, "--bootstrap", "1000", "--plot", table.replace(".csv", ".svg"))
+    if fit is None:
         print(f"\nThe joint fit was refused: {why}")
 
     print()
@@ -226,14 +211,33 @@ def main():
             cells = []
             for name in ("alpha", "beta", "r0"):
                 q = next((q for q in fit[v]["parameters"] if q["name"] == name), None)
-                if q is None:
-                    cells.append("1")
-                else:
-                    lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
-                    cells.append(f"{q['value']:.2f} [{lo}, {hi}]")
+                cells.append("1" if q is None else interval_cell(q))
             cells.append(f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})")
             print(f"| {v} | " + " | ".join(cells) + " |")
     per_pair_fits(points, fits, exe)
+
+
+def fit_table(table, points, exe, *flags):
+    """Writes `points` to the CSV `table` (r, x, x_err, e_pp, e_pb; by energies, then r) and runs
+    `biofilm fit two-channel` on it with `flags`, keeping its JSON beside the table. Returns the
+    fit, or None and why it was refused."""
+    with open(table, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["r", "x", "x_err", "e_pp", "e_pb"])
+        for p in sorted(points, key=lambda p: (p["e_pp"], p["e_pb"], p["r"])):
+            w.writerow([p["r"], p["x"], p["x_err"], p["e_pp"], p["e_pb"]])
+    run = subprocess.run([exe, "fit", "two-channel", table, *flags], capture_output=True, text=True)
+    if run.returncode != 0:
+        return None, run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+    with open(table.replace(".csv", ".json"), "w") as f:
+        f.write(run.stdout)
+    return json.loads(run.stdout)["fit"], None
+
+
+def interval_cell(q):
+    """A fitted parameter as `value [low, high]` (its 95 % profile interval; – where open)."""
+    lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
+    return f"{q['value']:.2f} [{lo}, {hi}]"
 
 
 def per_pair_fits(points, fits, exe):
@@ -243,27 +247,13 @@ def per_pair_fits(points, fits, exe):
     print("| E_e,pp | E_e,pb | α (r0 = 1) | β (r0 = 1) | χ²/dof |")
     print("|---|---|---|---|---|")
     for e in sorted({(p["e_pp"], p["e_pb"]) for p in points}, key=lambda e: (e[0] != e[1], e)):
-        mine = sorted((p for p in points if (p["e_pp"], p["e_pb"]) == e), key=lambda p: p["r"])
-        table = os.path.join(fits, f"pair-{e[0]:g}-{e[1]:g}.csv")
-        with open(table, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["r", "x", "x_err", "e_pp", "e_pb"])
-            for p in mine:
-                w.writerow([p["r"], p["x"], p["x_err"], p["e_pp"], p["e_pb"]])
-        run = subprocess.run([exe, "fit", "two-channel", table, "--r0-fixed", "--bootstrap", "0"],
-                             capture_output=True, text=True)
-        if run.returncode != 0:
-            why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed"
+        mine = [p for p in points if (p["e_pp"], p["e_pb"]) == e]
+        fit, why = fit_table(os.path.join(fits, f"pair-{e[0]:g}-{e[1]:g}.csv"), mine, exe, "--r0-fixed", "--bootstrap", "0")
+        if fit is None:
             print(f"| {e[0]:g} | {e[1]:g} | refused: {why} | | |")
             continue
-        with open(table.replace(".csv", ".json"), "w") as f:
-            f.write(run.stdout)
-        fit = json.loads(run.stdout)["fit"]["r0_one"]
-        cells = []
-        for name in ("alpha", "beta"):
-            q = next(q for q in fit["parameters"] if q["name"] == name)
-            lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
-            cells.append(f"{q['value']:.2f} [{lo}, {hi}]")
+        fit = fit["r0_one"]
+        cells = [interval_cell(next(q for q in fit["parameters"] if q["name"] == name)) for name in ("alpha", "beta")]
         print(f"| {e[0]:g} | {e[1]:g} | " + " | ".join(cells) + f" | {fit['chi2_per_dof']:.2f} ({fit['dof']}) |")
 
 

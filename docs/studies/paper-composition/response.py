@@ -47,6 +47,7 @@ import tomllib
 
 import numpy as np
 
+
 def selected(row):
     """Whether a points.csv row belongs to the scan: K_CL = 30, harmonic, ssa, E_a = 4."""
     return (
@@ -57,9 +58,9 @@ def selected(row):
     )
 
 
-def replay(run, times):
-    """Per-bacterium and per-(chain, bacterium) p–b counts at `times`, from events.csv."""
-    cfg = tomllib.load(open(os.path.join(run, "config.toml"), "rb"))
+def replay(run, cfg, times):
+    """Per-bacterium and per-(chain, bacterium) p–b counts at `times`, from events.csv (`cfg`: the
+    run's config.toml)."""
     nb, beads = cfg["bacteria"]["count"], cfg["bacteria"]["beads"]
     chains, length = cfg["polymers"]["chains"], cfg["polymers"]["length"]
     shell = nb * beads
@@ -98,7 +99,7 @@ def load_run(run):
     n = {c: np.array([float(r[f"n_{c}"]) for r in rows]) for c in CHANNELS}
     if not os.path.exists(os.path.join(run, "events.csv")):
         return n | {"bact": None, "pair": None}
-    per_bact, per_pair = replay(run, times)
+    per_bact, per_pair = replay(run, cfg, times)
     mismatch = int(np.sum(per_bact.sum(axis=1) != n["pb"]))
     if mismatch:
         sys.exit(f"{run}: the replayed events give another n_pb than timeseries.csv at {mismatch} samples")
@@ -266,9 +267,10 @@ def main():
                 de = e2 - e1
                 slope = (b["ln_m"] - a["ln_m"]) / de
                 mean_f = 0.5 * (a["f"] + b["f"])
-                err = combination_err([(a, -1 / de, -0.5), (b, 1 / de, -0.5)])
+                terms = [(a, -1 / de, -0.5), (b, 1 / de, -0.5)]
+                err = combination_err(terms)
                 mean_in = 0.5 * (a["within"] + b["within"])
-                err_in = combination_err([(a, -1 / de, -0.5), (b, 1 / de, -0.5)], "within_jack")
+                err_in = combination_err(terms, "within_jack")
                 print(f"| {c} | {r:g} | {other:g} | {e1:g} → {e2:g} | {slope:.2f} | {mean_f:.2f} | "
                       f"{slope - mean_f:+.2f} ± {err:.2f} | {(slope - mean_f) / err:+.1f} | {mean_in:.2f} | "
                       f"{slope - mean_in:+.2f} ± {err_in:.2f} | {(slope - mean_in) / err_in:+.1f} |")
@@ -279,13 +281,11 @@ def main():
     for c in CHANNELS:
         for r, other, es, key in series(points, c):
             pts = [points[key(e)][c] for e in es]
-            steps = list(zip(pts, pts[1:], es, es[1:]))
             change = pts[-1]["ln_m"] - pts[0]["ln_m"]
-            integral = sum(0.5 * (a["f"] + b["f"]) * (e2 - e1) for a, b, e1, e2 in steps)
-            # F weights of the trapezoid: half of each neighbouring step.
-            w = [0.5 * ((es[k] - es[k - 1]) if k > 0 else 0) + 0.5 * ((es[k + 1] - es[k]) if k + 1 < len(es) else 0)
-                 for k in range(len(es))]
-            a_ln = [-1.0 if k == 0 else 1.0 if k == len(es) - 1 else 0.0 for k in range(len(es))]
+            # Trapezoid weights of each F: half of each neighbouring step.
+            w = [0.5 * (es[min(k + 1, len(es) - 1)] - es[max(k - 1, 0)]) for k in range(len(es))]
+            integral = sum(wk * q["f"] for q, wk in zip(pts, w))
+            a_ln = [-1.0] + [0.0] * (len(es) - 2) + [1.0]
             err = combination_err([(q, a, -wk) for q, a, wk in zip(pts, a_ln, w)])
             err_change = combination_err([(pts[0], -1, 0), (pts[-1], 1, 0)])
             err_int = combination_err([(q, 0, wk) for q, wk in zip(pts, w)])
