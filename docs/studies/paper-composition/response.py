@@ -224,6 +224,8 @@ def main():
     svg = None
     if "--plot" in args:
         k = args.index("--plot")
+        if k + 1 == len(args) or not args[k + 1].endswith(".svg"):
+            sys.exit("--plot needs a file name ending in .svg")
         svg = args[k + 1]
         args = args[:k] + args[k + 2 :]
     dirs = args
