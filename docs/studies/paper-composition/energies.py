@@ -132,9 +132,7 @@ def main():
         same = [at[(e[0], e[1], r)] for e in pairs if e[0] == e[1] and (e[0], e[1], r) in at]
         if len(same) < 2:
             continue
-        w = [1.0 / p["x_err"] ** 2 for p in same]
-        mean = sum(wi * p["x"] for wi, p in zip(w, same)) / sum(w)
-        chi2 = sum(((p["x"] - mean) / p["x_err"]) ** 2 for p in same)
+        mean, chi2 = weighted_chi2(same)
         zmax = max(
             abs(a["x"] - b["x"]) / math.hypot(a["x_err"], b["x_err"])
             for i, a in enumerate(same)
@@ -208,11 +206,7 @@ def main():
         print("| model | α | β | r0 | χ²/dof |")
         print("|---|---|---|---|---|")
         for v in variants:
-            cells = []
-            for name in ("alpha", "beta", "r0"):
-                q = next((q for q in fit[v]["parameters"] if q["name"] == name), None)
-                cells.append("1" if q is None else interval_cell(q))
-            cells.append(f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})")
+            cells = variant_cells(fit[v]) + [f"{fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']})"]
             print(f"| {v} | " + " | ".join(cells) + " |")
     per_pair_fits(points, fits, exe)
 
@@ -238,6 +232,26 @@ def interval_cell(q):
     """A fitted parameter as `value [low, high]` (its 95 % profile interval; – where open)."""
     lo, hi = (f"{b:.2f}" if b is not None else "–" for b in q["ci95_profile"])
     return f"{q['value']:.2f} [{lo}, {hi}]"
+
+
+def variant_cells(variant, scaled=False):
+    """α, β and r0 of one fitted variant as interval cells ("1" for the fixed r0); with `scaled`,
+    each followed by its error scaled by √(χ²/dof)."""
+    cells = []
+    for name in ("alpha", "beta", "r0"):
+        q = next((q for q in variant["parameters"] if q["name"] == name), None)
+        if q is None:
+            cells.append("1")
+        else:
+            cells.append(interval_cell(q) + (f" ± {q['stderr_scaled']:.2f}" if scaled else ""))
+    return cells
+
+
+def weighted_chi2(points):
+    """The x-error-weighted mean of `points`' x and their χ² about it (n − 1 degrees of freedom)."""
+    w = [1.0 / p["x_err"] ** 2 for p in points]
+    mean = sum(wi * p["x"] for wi, p in zip(w, points)) / sum(w)
+    return mean, sum(((p["x"] - mean) / p["x_err"]) ** 2 for p in points)
 
 
 def per_pair_fits(points, fits, exe):

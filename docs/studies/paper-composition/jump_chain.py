@@ -20,7 +20,7 @@ makes active every candidate of its two linkers whose other end is free). It pri
 per run: frames, mean C and B, N_pp and N_pb, and ⟨ln ρ⟩ per channel (mean over the frames of
 each frame's mean, ± the error of their scatter).
 
-Needs numpy and the gsd package (`pip install gsd`). Usage:
+Needs numpy and the gsd package (`pip install gsd`), and windows.py beside it. Usage:
     python3 jump_chain.py RUN_DIR [RUN_DIR ...]
 """
 import math
@@ -29,6 +29,8 @@ import tomllib
 
 import gsd.hoomd
 import numpy as np
+
+from windows import mean_err
 
 
 def minimum_image(d, box):
@@ -103,16 +105,6 @@ def frame_stats(frame, cl):
     return free_pairs, total - sum(free_pairs.values()), counts, log_rho
 
 
-def mean_err(values):
-    values = [v for v in values if v is not None]
-    if not values:
-        return None, None
-    m = sum(values) / len(values)
-    if len(values) < 2:
-        return m, None
-    return m, math.sqrt(sum((v - m) ** 2 for v in values) / (len(values) - 1) / len(values))
-
-
 def fmt(m, e, digits):
     if m is None:
         return "–"
@@ -134,7 +126,8 @@ def main():
             print(f"| {run} | no production frame |  |  |  |  |  |  |  |  |")
             continue
         avg = lambda f: sum(f(r) for r in rows) / len(rows)
-        rho = {c: mean_err([sum(r[3][c]) / len(r[3][c]) if r[3][c] else None for r in rows]) for c in ("pp", "pb")}
+        frame_means = {c: [sum(r[3][c]) / len(r[3][c]) for r in rows if r[3][c]] for c in ("pp", "pb")}
+        rho = {c: mean_err(v) if v else (None, None) for c, v in frame_means.items()}
         what = f"{cl['scheme']}, {cl['e_pp']:g}, {cl['e_pb']:g}, {cfg['bacteria']['sticky_fraction']:g}"
         print(f"| {run} | {what} | {len(rows)} | {avg(lambda r: r[0]['pp']):.0f} | {avg(lambda r: r[0]['pb']):.0f} "
               f"| {avg(lambda r: r[1]):.0f} | {avg(lambda r: r[2]['pp']):.0f} | {avg(lambda r: r[2]['pb']):.1f} "

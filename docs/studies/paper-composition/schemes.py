@@ -27,7 +27,7 @@ import math
 import os
 import sys
 
-from energies import chi2_sf, complete, fit_table, interval_cell, point
+from energies import chi2_sf, complete, fit_table, point, variant_cells, weighted_chi2
 
 
 def load(study, keep=lambda row: True):
@@ -100,9 +100,7 @@ def main():
             same = sorted((p for p in points if p["r"] == r and p["e_pp"] == p["e_pb"]), key=lambda p: p["e_pp"])
             if len(same) < 2:
                 continue
-            w = [1.0 / p["x_err"] ** 2 for p in same]
-            mean = sum(wi * p["x"] for wi, p in zip(w, same)) / sum(w)
-            chi2 = sum(((p["x"] - mean) / p["x_err"]) ** 2 for p in same)
+            _, chi2 = weighted_chi2(same)
             energies = ", ".join(f"{p['e_pp']:g}" for p in same)
             xs = ", ".join(f"{p['x']:.3f}" for p in same)
             print(f"| {name} | {r:g} | {energies} | {xs} | {chi2:.1f} ({len(same) - 1}) | {chi2_sf(chi2, len(same) - 1):.2g} |")
@@ -127,10 +125,7 @@ def main():
             if fit.get(v) is None:
                 continue
             fitted[(name, v)] = {q["name"]: q for q in fit[v]["parameters"]}
-            cells = []
-            for q_name in ("alpha", "beta", "r0"):
-                q = fitted[(name, v)].get(q_name)
-                cells.append("1" if q is None else f"{interval_cell(q)} ± {q['stderr_scaled']:.2f}")
+            cells = variant_cells(fit[v], scaled=True)
             print(f"| {name} | {v} | " + " | ".join(cells) + f" | {fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']}) |")
     # The fits are poor (χ²/dof ≫ 1), so the difference is weighed with the errors scaled by
     # √(χ²/dof), the "± s" after each interval above.

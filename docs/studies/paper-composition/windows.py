@@ -29,7 +29,8 @@ def replicas(sweep, point):
     return runs
 
 
-def cell(values):
+def mean_err(values):
+    """The mean of `values` and the error of their scatter (None with fewer than two)."""
     m = sum(values) / len(values)
     if len(values) < 2:
         return m, None
@@ -62,7 +63,7 @@ def main():
             else:
                 cells = []
                 for name, digits in (("x", 3), ("n_pp", 1), ("n_pb", 1)):
-                    m, e = cell(means[name])
+                    m, e = mean_err(means[name])
                     cells.append(f"{m:.{digits}f} ± {e:.{digits}f}" if e is not None else f"{m:.{digits}f} ± –")
                 print(f"| {spec} | {what} | {len(runs)} | {t0:g}–{t1:g} | " + " | ".join(cells) + " |")
 
