@@ -16,10 +16,16 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
    paper scheme has): r0 = 1 (`biofilm fit two-channel --r0-fixed`) and, with four r or more,
    r0 free as well; α, β (r0) with 95 % profile intervals, their errors scaled by √(χ²/dof)
    and χ²/dof, and the schemes' difference in units of the scaled errors. Tables and JSON are
-   written to FIRST_PAPER_DIR/fits/scheme-*.
+   written to FIRST_PAPER_DIR/fits/scheme-* (scheme-*-also-DIR... with --ssa-also).
+
+`--ssa-also DIR` (repeatable) takes the SSA's point from DIR where DIR has one of the same E_e,pp,
+E_e,pb and r (K_CL = 30, harmonic bond): the SSA run as long as the paper-scheme runs
+(scheme-length-16, scheme-length-16b), in place of the scans' shorter runs. The point table names
+the sweep each SSA point came from.
 
 Only points whose replicas all finished are used. Standard library only (with energies.py beside
-it). Usage: python3 schemes.py SSA_FIG2 SSA_FIG3 PAPER_DIR [PAPER_DIR ...] [--exe BIOFILM_BINARY]
+it). Usage: python3 schemes.py SSA_FIG2 SSA_FIG3 PAPER_DIR [PAPER_DIR ...] [--ssa-also DIR ...]
+[--exe BIOFILM_BINARY]
 """
 import csv
 import json
@@ -38,6 +44,7 @@ def load(study, keep=lambda row: True):
         if not keep(row):
             continue
         p = point(row, study, study)
+        p["study"] = os.path.basename(os.path.normpath(study))
         for c in ("pp", "pb"):
             p[f"forced_{c}"] = p[f"ended_{c}"] = 0
         for rep in range(p["replicas"]):
@@ -74,23 +81,29 @@ def main():
         i = args.index("--exe")
         exe = args[i + 1]
         del args[i : i + 2]
+    also = []
+    while "--ssa-also" in args:
+        i = args.index("--ssa-also")
+        also.append(args[i + 1])
+        del args[i : i + 2]
     ssa_fig2, ssa_fig3, papers = args[0], args[1], args[2:]
     paper = [p for d in papers for p in load(d)]
-    ssa = load(ssa_fig2, lambda r: float(r["k_cl"]) == 30 and r["bond"] == "harmonic") + load(ssa_fig3)
-    ssa_at = {key(p): p for p in ssa}
+    k30 = lambda r: float(r["k_cl"]) == 30 and r["bond"] == "harmonic"  # noqa: E731
+    ssa = load(ssa_fig2, k30) + load(ssa_fig3) + [p for d in also for p in load(d, k30)]
+    ssa_at = {key(p): p for p in ssa}  # a later sweep's point replaces an earlier one's
     pairs = [(p, ssa_at.get(key(p))) for p in sorted(paper, key=lambda p: (p["e_pp"] != 4, key(p)))]
 
     print("| E_e,pp | E_e,pb | r | x, paper | x, ssa | z | N_pp, paper | N_pp, ssa | z | N_pb, paper | N_pb, ssa | z "
-          "| forced share of breaks p–p, p–b: paper (ssa) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| forced share of breaks p–p, p–b: paper (ssa) | ssa from |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for p, s in pairs:
         head = f"| {p['e_pp']:g} | {p['e_pb']:g} | {p['r']:g} | {cell(p, 'x', 3)} ({p['steady']}/{p['replicas']}) |"
         if s is None:
-            print(head + " no ssa point |  |  |  |  |  |  |  |  |")
+            print(head + " no ssa point |  |  |  |  |  |  |  |  |  |")
             continue
         print(head + f" {cell(s, 'x', 3)} ({s['steady']}/{s['replicas']}) | {z(p, s, 'x'):+.1f} "
               f"| {cell(p, 'n_pp', 1)} | {cell(s, 'n_pp', 1)} | {z(p, s, 'n_pp'):+.1f} "
-              f"| {cell(p, 'n_pb', 1)} | {cell(s, 'n_pb', 1)} | {z(p, s, 'n_pb'):+.1f} | {forced(p)} ({forced(s)}) |")
+              f"| {cell(p, 'n_pb', 1)} | {cell(s, 'n_pb', 1)} | {z(p, s, 'n_pb'):+.1f} | {forced(p)} ({forced(s)}) | {s['study']} |")
 
     print()
     print("| scheme | r | common E_e compared | x at each | χ² (dof) | p |")
@@ -110,14 +123,16 @@ def main():
     base = [(p, s) for p, s in pairs if p["e_pp"] == p["e_pb"] == 4 and s is not None]
     rs = sorted({p["r"] for p, _ in base})
     print()
-    print(f"Two-channel fits at E_e = 4 on r = {', '.join(f'{r:g}' for r in rs)}:")
+    sources = ", ".join(f"{p['r']:g}: {s['study']}" for p, s in sorted(base, key=lambda b: b[0]["r"]))
+    print(f"Two-channel fits at E_e = 4 on r = {', '.join(f'{r:g}' for r in rs)} (the SSA's points from {sources}):")
     print()
     print("| scheme | model | α | β | r0 | χ²/dof |")
     print("|---|---|---|---|---|---|")
     flags = ("--bootstrap", "0") + (() if len(rs) >= 4 else ("--r0-fixed",))
     fitted = {}
     for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
-        fit, why = fit_table(os.path.join(fits, f"scheme-{name}.csv"), points, exe, *flags)
+        suffix = "".join(f"-also-{os.path.basename(os.path.normpath(d))}" for d in also)
+        fit, why = fit_table(os.path.join(fits, f"scheme-{name}{suffix}.csv"), points, exe, *flags)
         if fit is None:
             print(f"| {name} | refused: {why} |  |  |  |  |")
             continue
