@@ -130,8 +130,8 @@ def main():
     print("|---|---|---|---|---|---|")
     flags = ("--bootstrap", "0") + (() if len(rs) >= 4 else ("--r0-fixed",))
     fitted = {}
+    suffix = "".join(f"-also-{os.path.basename(os.path.normpath(d))}" for d in also)
     for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
-        suffix = "".join(f"-also-{os.path.basename(os.path.normpath(d))}" for d in also)
         fit, why = fit_table(os.path.join(fits, f"scheme-{name}{suffix}.csv"), points, exe, *flags)
         if fit is None:
             print(f"| {name} | refused: {why} |  |  |  |  |")
