@@ -15,8 +15,9 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
 3. Two-channel fits of x(r) at E_e,pp = E_e,pb = 4 under each scheme on the same r (those the
    paper scheme has): r0 = 1 (`biofilm fit two-channel --r0-fixed`) and, with four r or more,
    r0 free as well; α, β (r0) with 95 % profile intervals, their errors scaled by √(χ²/dof)
-   and χ²/dof, and the schemes' difference in units of the scaled errors. Tables and JSON are
-   written to FIRST_PAPER_DIR/fits/scheme-* (scheme-*-also-DIR... with --ssa-also).
+   and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables
+   and JSON are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
+   PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also.
 
 `--ssa-also DIR` (repeatable) takes the SSA's point from DIR where DIR has one of the same E_e,pp,
 E_e,pb and r (K_CL = 30, harmonic bond): the SSA run as long as the paper-scheme runs
@@ -130,7 +131,12 @@ def main():
     print("|---|---|---|---|---|---|")
     flags = ("--bootstrap", "0") + (() if len(rs) >= 4 else ("--r0-fixed",))
     fitted = {}
-    suffix = "".join(f"-also-{os.path.basename(os.path.normpath(d))}" for d in also)
+    # Fits from other inputs go to other files: each further paper-scheme sweep that gives a point
+    # here adds "-with-DIR", each --ssa-also sweep "-also-DIR".
+    name_of = lambda d: os.path.basename(os.path.normpath(d))  # noqa: E731
+    used = {p["study"] for p, _ in base}
+    suffix = "".join(f"-with-{name_of(d)}" for d in papers[1:] if name_of(d) in used)
+    suffix += "".join(f"-also-{name_of(d)}" for d in also)
     for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
         fit, why = fit_table(os.path.join(fits, f"scheme-{name}{suffix}.csv"), points, exe, *flags)
         if fit is None:
@@ -144,7 +150,9 @@ def main():
             print(f"| {name} | {v} | " + " | ".join(cells) + f" | {fit[v]['chi2_per_dof']:.2f} ({fit[v]['dof']}) |")
     # The fits are poor (χ²/dof ≫ 1), so the difference is weighed with the errors scaled by
     # √(χ²/dof), the "± s" after each interval above.
-    for v in ("r0_one", "free_r0"):
+    # With r0 free the Wald errors follow the linearised α–r0 valley and can exceed the profile
+    # intervals many times over (see crates/analysis/src/fit.rs), so z is given for r0 = 1 only.
+    for v in ("r0_one",):
         if ("paper", v) in fitted and ("ssa", v) in fitted:
             diffs = []
             for q_name in fitted[("paper", v)]:
