@@ -17,7 +17,10 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
    r0 free as well; α, β (r0) with 95 % profile intervals, their errors scaled by √(χ²/dof)
    and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables
    and JSON are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
-   PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also.
+   PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also. Then the r0 = 1 fits
+   once more with one common error in the log-odds, the check that α and β do not hinge on the
+   two-replica errors of single points (the replicas' scatter in logit x is 0.2–0.7 at most
+   points, so a common error is the plainer model of it).
 
 `--ssa-also DIR` (repeatable) takes the SSA's point from DIR where DIR has one of the same E_e,pp,
 E_e,pb and r (K_CL = 30, harmonic bond): the SSA run as long as the paper-scheme runs
@@ -34,7 +37,7 @@ import math
 import os
 import sys
 
-from energies import chi2_sf, complete, fit_table, point, variant_cells, weighted_chi2
+from energies import chi2_sf, complete, fit_table, logit, point, variant_cells, weighted_chi2
 
 
 def load(study, keep=lambda row: True):
@@ -56,6 +59,34 @@ def load(study, keep=lambda row: True):
                 p[f"ended_{c}"] += s[f"events_{c}"]["forced"] + s[f"events_{c}"]["broken"]
         points.append(p)
     return points
+
+
+# Student's t, 97.5 % quantile, by degrees of freedom.
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306}
+
+
+def equal_weight_fit(points):
+    """α, β at r0 = 1 by least squares in the log-odds with one common error, logit x =
+    α ln(1 − r) − β ln r at equal E_e: the check that the exponents do not hinge on the per-point
+    errors, which with two replicas have one degree of freedom each. The common error is the
+    residuals' (n − 2 degrees of freedom); returns (α, its 95 % t half-width, β, half-width, the
+    residuals in order of r, the residual standard deviation), or None under three points."""
+    pts = sorted(points, key=lambda p: p["r"])
+    if len(pts) < 3:
+        return None
+    rows = [(math.log(1.0 - p["r"]), -math.log(p["r"]), logit(p["x"])) for p in pts]
+    s11 = sum(a * a for a, _, _ in rows)
+    s12 = sum(a * b for a, b, _ in rows)
+    s22 = sum(b * b for _, b, _ in rows)
+    t1 = sum(a * y for a, _, y in rows)
+    t2 = sum(b * y for _, b, y in rows)
+    det = s11 * s22 - s12 * s12
+    alpha, beta = (s22 * t1 - s12 * t2) / det, (s11 * t2 - s12 * t1) / det
+    res = [y - alpha * a - beta * b for a, b, y in rows]
+    dof = len(pts) - 2
+    sd = math.sqrt(sum(e * e for e in res) / dof)
+    t = T975[dof]
+    return alpha, t * sd * math.sqrt(s22 / det), beta, t * sd * math.sqrt(s11 / det), res, sd
 
 
 def key(p):
@@ -159,6 +190,20 @@ def main():
                 a, b = fitted[("paper", v)][q_name], fitted[("ssa", v)][q_name]
                 diffs.append(f"{q_name} {(a['value'] - b['value']) / math.hypot(a['stderr_scaled'], b['stderr_scaled']):+.1f}")
             print(f"| paper − ssa, z (scaled errors) | {v} | " + " | ".join(diffs) + " |")
+    print()
+    print("The same r0 = 1 fits with one common error in the log-odds (least squares in logit x; "
+          "95 % t intervals from the residuals):")
+    print()
+    print("| scheme | α | β | residuals in logit x, by r | their sd (dof) |")
+    print("|---|---|---|---|---|")
+    for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+        fit = equal_weight_fit(points)
+        if fit is None:
+            print(f"| {name} | under three r |  |  |  |")
+            continue
+        alpha, da, beta, db, res, sd = fit
+        print(f"| {name} | {alpha:.2f} ± {da:.2f} | {beta:.2f} ± {db:.2f} | "
+              + ", ".join(f"{e:+.2f}" for e in res) + f" | {sd:.2f} ({len(res) - 2}) |")
 
 if __name__ == "__main__":
     main()
