@@ -18,7 +18,8 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
    and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables
    and JSON are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
    PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also. Then the r0 = 1 fits
-   once more with one common error in the log-odds, the check that α and β do not hinge on the
+   with each r left out in turn (which points the exponents rest on; with four r or more), and once more with one
+   common error in the log-odds, the check that α and β do not hinge on the
    two-replica errors of single points (the replicas' scatter in logit x is 0.2–0.7 at most
    points, so a common error is the plainer model of it).
 
@@ -36,6 +37,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 
 from energies import chi2_sf, complete, fit_table, logit, point, variant_cells, weighted_chi2
 
@@ -190,6 +192,24 @@ def main():
                 a, b = fitted[("paper", v)][q_name], fitted[("ssa", v)][q_name]
                 diffs.append(f"{q_name} {(a['value'] - b['value']) / math.hypot(a['stderr_scaled'], b['stderr_scaled']):+.1f}")
             print(f"| paper − ssa, z (scaled errors) | {v} | " + " | ".join(diffs) + " |")
+    if len(rs) >= 4:  # a two-parameter fit needs three r after one is left out
+        print()
+        print("The weighted r0 = 1 fits with one r left out at a time (α, β; χ²/dof):")
+        print()
+        print("| scheme | " + " | ".join(f"without r = {r:g}" for r in rs) + " |")
+        print("|---|" + "---|" * len(rs))
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+                cells = []
+                for r in rs:
+                    fit, why = fit_table(os.path.join(tmp, "fit.csv"), [p for p in points if p["r"] != r], exe,
+                                         "--bootstrap", "0", "--r0-fixed")
+                    if fit is None:
+                        cells.append(f"refused: {why}")
+                        continue
+                    q = {q["name"]: q["value"] for q in fit["r0_one"]["parameters"]}
+                    cells.append(f"{q['alpha']:.2f}, {q['beta']:.2f}; {fit['r0_one']['chi2_per_dof']:.2f}")
+                print(f"| {name} | " + " | ".join(cells) + " |")
     print()
     print("The same r0 = 1 fits with one common error in the log-odds (least squares in logit x; "
           "95 % t intervals from the residuals):")
