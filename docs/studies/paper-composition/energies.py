@@ -43,6 +43,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 
 
 def chi2_sf(x, k):
@@ -92,6 +93,35 @@ def point(r, source, study):
 def logit(x):
     """ln(x / (1 − x)): the two-channel model's log-odds, ln(w_pp / w_pb) + α ln(r0 − r) − β ln r."""
     return math.log(x / (1.0 - x))
+
+
+# Student's t, 97.5 % quantile, by degrees of freedom.
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306}
+
+
+def equal_weight_fit(points):
+    """α, β at r0 = 1 by least squares in the log-odds with one common error, logit x =
+    α ln(1 − r) − β ln r at equal E_e: the check that the exponents do not hinge on the per-point
+    errors, which with two replicas have one degree of freedom each. The common error is the
+    residuals' (n − 2 degrees of freedom); returns (α, its 95 % t half-width, β, half-width, the
+    residuals in order of r, the residual standard deviation), or None under three points or
+    with an x of 0 or 1 (no log-odds)."""
+    pts = sorted(points, key=lambda p: p["r"])
+    if len(pts) < 3 or any(not 0.0 < p["x"] < 1.0 for p in pts):
+        return None
+    rows = [(math.log(1.0 - p["r"]), -math.log(p["r"]), logit(p["x"])) for p in pts]
+    s11 = sum(a * a for a, _, _ in rows)
+    s12 = sum(a * b for a, b, _ in rows)
+    s22 = sum(b * b for _, b, _ in rows)
+    t1 = sum(a * y for a, _, y in rows)
+    t2 = sum(b * y for _, b, y in rows)
+    det = s11 * s22 - s12 * s12
+    alpha, beta = (s22 * t1 - s12 * t2) / det, (s11 * t2 - s12 * t1) / det
+    res = [y - alpha * a - beta * b for a, b, y in rows]
+    dof = len(pts) - 2
+    sd = math.sqrt(sum(e * e for e in res) / dof)
+    t = T975[dof]
+    return alpha, t * sd * math.sqrt(s22 / det), beta, t * sd * math.sqrt(s11 / det), res, sd
 
 
 def crossover(points):
@@ -226,6 +256,23 @@ def fit_table(table, points, exe, *flags):
     with open(table.replace(".csv", ".json"), "w") as f:
         f.write(run.stdout)
     return json.loads(run.stdout)["fit"], None
+
+
+def leave_one_out(points, exe):
+    """The r0 = 1 fit (`biofilm fit two-channel --r0-fixed`, in a temporary directory) with each r
+    left out in turn: which points α and β rest on. Returns (r, cell) pairs in order of r, the
+    cell "α, β; χ²/dof" or why the fit was refused."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in sorted({p["r"] for p in points}):
+            rest = [p for p in points if p["r"] != r]
+            fit, why = fit_table(os.path.join(tmp, "fit.csv"), rest, exe, "--bootstrap", "0", "--r0-fixed")
+            if fit is None:
+                out.append((r, f"refused: {why}"))
+                continue
+            q = {q["name"]: q["value"] for q in fit["r0_one"]["parameters"]}
+            out.append((r, f"{q['alpha']:.2f}, {q['beta']:.2f}; {fit['r0_one']['chi2_per_dof']:.2f}"))
+    return out
 
 
 def interval_cell(q):

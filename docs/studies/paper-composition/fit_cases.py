@@ -12,13 +12,18 @@ beside the tables, and prints a markdown table: α, β (and r0) with their 95 % 
 intervals, χ²/dof, the crossover r* (x = 1/2) and ΔAIC = AIC(r0 = 1) − AIC(free r0).
 
 A case the fit refuses (a point whose replicas all give the same x, so that it has no error) gets
-one row saying why. Standard library only. Usage: python3 fit_cases.py DIR [BIOFILM_BINARY]
+one row saying why. A second table checks the r0 = 1 fit on r < 1 against its weights: the
+fit with each r left out in turn, and the fit with one common error in the log-odds
+(energies.py's `leave_one_out` and `equal_weight_fit`). Standard library only (with energies.py
+beside it). Usage: python3 fit_cases.py DIR [BIOFILM_BINARY]
 """
 import csv
 import json
 import os
 import subprocess
 import sys
+
+from energies import equal_weight_fit, leave_one_out
 
 
 def main():
@@ -30,10 +35,12 @@ def main():
     os.makedirs(fits, exist_ok=True)
     print("| K_CL | bond | points | r used | model | α | β | r0 | χ²/dof | r* | ΔAIC (r0 = 1 − free) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
+    cases = []
     for case in sorted({r["case"] for r in rows}, key=int):
         points = [r for r in rows if r["case"] == case and int(r["replicas"] or 0) == replicas]
         if len(points) < 4:
             continue
+        cases.append(points)
         for tag, keep in (("all", lambda r: True), ("below-one", lambda r: float(r["r"]) < 1.0)):
             table = os.path.join(fits, f"case-{case}-{tag}.csv")
             with open(table, "w", newline="") as f:
@@ -68,6 +75,27 @@ def main():
                     f"| {float(points[0]['k_cl']):g} | {points[0]['bond']} | {len(points)} | {used} | {variant} | "
                     f"{ci('alpha')} | {ci('beta')} | {ci('r0')} | {v['chi2_per_dof']:.2f} ({v['dof']}) | {star} | {daic} |"
                 )
+    print()
+    print("r0 = 1 on r < 1, against its weights: each r left out (α, β; χ²/dof), and one common error in")
+    print("the log-odds (least squares in logit x, 95 % t intervals from the residuals):")
+    print()
+    print("| K_CL | bond | left out: r → α, β; χ²/dof | equal weights: α | β | residuals in logit x, by r |")
+    print("|---|---|---|---|---|---|")
+    for points in cases:
+        below = [{"r": float(r["r"]), "x": float(r["x"]), "x_err": float(r["x_err"]), "e_pp": float(r["e_pp"]),
+                  "e_pb": float(r["e_pb"])} for r in points if 0.0 < float(r["r"]) < 1.0]
+        head = f"| {float(points[0]['k_cl']):g} | {points[0]['bond']} | "
+        if any(p["x_err"] <= 0.0 for p in below):
+            print(head + "not fitted: a point without error (its replicas all give the same x) |  |  |  |")
+            continue
+        loo = "; ".join(f"{r:g} → {cell}" for r, cell in leave_one_out(below, exe))
+        eq = equal_weight_fit(below)
+        if eq is None:
+            print(head + loo + " | no log-odds (an x of 0 or 1) |  |  |")
+            continue
+        alpha, da, beta, db, res, sd = eq
+        print(head + loo + f" | {alpha:.2f} ± {da:.2f} | {beta:.2f} ± {db:.2f} | "
+              + ", ".join(f"{e:+.2f}" for e in res) + f" (sd {sd:.2f}, {len(res) - 2} dof) |")
 
 
 if __name__ == "__main__":

@@ -37,9 +37,9 @@ import json
 import math
 import os
 import sys
-import tempfile
 
-from energies import chi2_sf, complete, fit_table, logit, point, variant_cells, weighted_chi2
+from energies import (chi2_sf, complete, equal_weight_fit, fit_table, leave_one_out, point, variant_cells,
+                      weighted_chi2)
 
 
 def load(study, keep=lambda row: True):
@@ -61,34 +61,6 @@ def load(study, keep=lambda row: True):
                 p[f"ended_{c}"] += s[f"events_{c}"]["forced"] + s[f"events_{c}"]["broken"]
         points.append(p)
     return points
-
-
-# Student's t, 97.5 % quantile, by degrees of freedom.
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306}
-
-
-def equal_weight_fit(points):
-    """α, β at r0 = 1 by least squares in the log-odds with one common error, logit x =
-    α ln(1 − r) − β ln r at equal E_e: the check that the exponents do not hinge on the per-point
-    errors, which with two replicas have one degree of freedom each. The common error is the
-    residuals' (n − 2 degrees of freedom); returns (α, its 95 % t half-width, β, half-width, the
-    residuals in order of r, the residual standard deviation), or None under three points."""
-    pts = sorted(points, key=lambda p: p["r"])
-    if len(pts) < 3:
-        return None
-    rows = [(math.log(1.0 - p["r"]), -math.log(p["r"]), logit(p["x"])) for p in pts]
-    s11 = sum(a * a for a, _, _ in rows)
-    s12 = sum(a * b for a, b, _ in rows)
-    s22 = sum(b * b for _, b, _ in rows)
-    t1 = sum(a * y for a, _, y in rows)
-    t2 = sum(b * y for _, b, y in rows)
-    det = s11 * s22 - s12 * s12
-    alpha, beta = (s22 * t1 - s12 * t2) / det, (s11 * t2 - s12 * t1) / det
-    res = [y - alpha * a - beta * b for a, b, y in rows]
-    dof = len(pts) - 2
-    sd = math.sqrt(sum(e * e for e in res) / dof)
-    t = T975[dof]
-    return alpha, t * sd * math.sqrt(s22 / det), beta, t * sd * math.sqrt(s11 / det), res, sd
 
 
 def key(p):
@@ -198,18 +170,8 @@ def main():
         print()
         print("| scheme | " + " | ".join(f"without r = {r:g}" for r in rs) + " |")
         print("|---|" + "---|" * len(rs))
-        with tempfile.TemporaryDirectory() as tmp:
-            for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
-                cells = []
-                for r in rs:
-                    fit, why = fit_table(os.path.join(tmp, "fit.csv"), [p for p in points if p["r"] != r], exe,
-                                         "--bootstrap", "0", "--r0-fixed")
-                    if fit is None:
-                        cells.append(f"refused: {why}")
-                        continue
-                    q = {q["name"]: q["value"] for q in fit["r0_one"]["parameters"]}
-                    cells.append(f"{q['alpha']:.2f}, {q['beta']:.2f}; {fit['r0_one']['chi2_per_dof']:.2f}")
-                print(f"| {name} | " + " | ".join(cells) + " |")
+        for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+            print(f"| {name} | " + " | ".join(cell for _, cell in leave_one_out(points, exe)) + " |")
     print()
     print("The same r0 = 1 fits with one common error in the log-odds (least squares in logit x; "
           "95 % t intervals from the residuals):")
