@@ -45,6 +45,8 @@ import subprocess
 import sys
 import tempfile
 
+import studyio
+
 
 def chi2_sf(x, k):
     """P(χ²_k > x) for an integer number of degrees of freedom k ≥ 1."""
@@ -319,4 +321,4 @@ def per_pair_fits(points, fits, exe):
 
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)

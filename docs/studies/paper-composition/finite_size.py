@@ -23,6 +23,8 @@ import math
 import os
 import sys
 
+import studyio
+
 
 def mean(v):
     return sum(v) / len(v)
@@ -138,4 +140,4 @@ def main(dirs):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    studyio.run(main, sys.argv[1:])

@@ -23,6 +23,7 @@ import os
 import subprocess
 import sys
 
+import studyio
 from energies import equal_weight_fit, leave_one_out
 
 
@@ -99,4 +100,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)

@@ -30,6 +30,7 @@ import tomllib
 import gsd.hoomd
 import numpy as np
 
+import studyio
 from windows import mean_err
 
 
@@ -135,4 +136,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)

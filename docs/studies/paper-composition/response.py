@@ -47,6 +47,8 @@ import tomllib
 
 import numpy as np
 
+import studyio
+
 
 def selected(row):
     """Whether a points.csv row belongs to the scan: K_CL = 30, harmonic, ssa, E_a = 4."""
@@ -298,4 +300,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)

@@ -38,6 +38,7 @@ import math
 import os
 import sys
 
+import studyio
 from energies import (chi2_sf, complete, equal_weight_fit, fit_table, leave_one_out, point, variant_cells,
                       weighted_chi2)
 
@@ -188,4 +189,4 @@ def main():
               + ", ".join(f"{e:+.2f}" for e in res) + f" | {sd:.2f} ({len(res) - 2}) |")
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)

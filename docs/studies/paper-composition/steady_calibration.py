@@ -53,6 +53,8 @@ import tomllib
 
 import numpy as np
 
+import studyio
+
 WINDOW_C = 5.0  # Sokal's window constant of stats::statistical_inefficiency
 CANDIDATES = 50  # stats::EQUILIBRATION_CANDIDATES
 MIN_PRODUCTION = 8  # stats::MIN_PRODUCTION
@@ -271,4 +273,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    studyio.run(main, sys.argv[1:])

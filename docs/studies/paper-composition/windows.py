@@ -18,15 +18,18 @@ import os
 import sys
 import tomllib
 
+import studyio
+
 
 def replicas(sweep, point):
-    """The finished runs of a point: (config, time series rows)."""
-    runs = []
-    for run in sorted(glob.glob(os.path.join(sweep, "runs", f"p{point:04d}-r*"))):
-        if os.path.exists(os.path.join(run, "summary.json")):
-            cfg = tomllib.load(open(os.path.join(run, "config.toml"), "rb"))
-            runs.append((cfg, list(csv.DictReader(open(os.path.join(run, "timeseries.csv"))))))
-    return runs
+    """The finished runs of a point: the first one's config (the replicas differ only in their
+    seed) and each run's time series rows; (None, []) when none has finished."""
+    runs = [run for run in sorted(glob.glob(os.path.join(sweep, "runs", f"p{point:04d}-r*")))
+            if os.path.exists(os.path.join(run, "summary.json"))]
+    if not runs:
+        return None, []
+    cfg = tomllib.load(open(os.path.join(runs[0], "config.toml"), "rb"))
+    return cfg, [list(csv.DictReader(open(os.path.join(run, "timeseries.csv")))) for run in runs]
 
 
 def mean_err(values):
@@ -39,6 +42,8 @@ def mean_err(values):
 
 def main():
     args = sys.argv[1:]
+    if "--windows" not in args or args.index("--windows") + 1 >= len(args):
+        sys.exit("usage: python3 windows.py --windows T0-T1[,T0-T1 ...] SWEEP_DIR:POINT [SWEEP_DIR:POINT ...]")
     i = args.index("--windows")
     windows = [tuple(float(t) for t in w.split("-")) for w in args[i + 1].split(",")]
     points = args[:i] + args[i + 2 :]
@@ -46,15 +51,15 @@ def main():
     print("|---|---|---|---|---|---|---|")
     for spec in points:
         sweep, point = spec.rsplit(":", 1)
-        runs = replicas(sweep, int(point))
+        cfg, runs = replicas(sweep, int(point))
         if not runs:
             print(f"| {spec} | no finished replica |  |  |  |  |  |")
             continue
-        cl = runs[0][0]["crosslinks"]
-        what = f"{cl['scheme']}, {cl['e_pp']:g}, {cl['e_pb']:g}, {runs[0][0]['bacteria']['sticky_fraction']:g}"
+        cl = cfg["crosslinks"]
+        what = f"{cl['scheme']}, {cl['e_pp']:g}, {cl['e_pb']:g}, {cfg['bacteria']['sticky_fraction']:g}"
         for t0, t1 in windows:
             means = {name: [] for name in ("x", "n_pp", "n_pb")}
-            for _, rows in runs:
+            for rows in runs:
                 inside = [r for r in rows if t0 < float(r["time"]) <= t1]
                 if not inside or float(rows[-1]["time"]) < t1:
                     break
@@ -69,4 +74,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    studyio.run(main)
