@@ -16,7 +16,7 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
    paper scheme has): r0 = 1 (`biofilm fit two-channel --r0-fixed`) and, with four r or more,
    r0 free as well; α, β (r0) with 95 % profile intervals, their errors scaled by √(χ²/dof)
    and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables
-   and JSON are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
+   and JSON (and a PNG of data and curves) are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
    PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also. Then the r0 = 1 fits
    with each r left out in turn (which points the exponents rest on; with four r or more), and once more with one
    common error in the log-odds, the check that α and β do not hinge on the
@@ -144,7 +144,8 @@ def main():
     suffix = "".join(f"-with-{name_of(d)}" for d in papers[1:] if name_of(d) in used)
     suffix += "".join(f"-also-{name_of(d)}" for d in also)
     for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
-        fit, why = fit_table(os.path.join(fits, f"scheme-{name}{suffix}.csv"), points, exe, *flags)
+        table = os.path.join(fits, f"scheme-{name}{suffix}.csv")
+        fit, why = fit_table(table, points, exe, *flags, "--plot", table.replace(".csv", ".png"))
         if fit is None:
             print(f"| {name} | refused: {why} |  |  |  |  |")
             continue
