@@ -97,8 +97,8 @@ def logit(x):
     return math.log(x / (1.0 - x))
 
 
-# Student's t, 97.5 % quantile, by degrees of freedom.
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306}
+# Student's t, 97.5 % quantile, by degrees of freedom (beyond 10, 1.96 + 2.4/dof, within 1 %).
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
 
 
 def equal_weight_fit(points):
@@ -122,7 +122,7 @@ def equal_weight_fit(points):
     res = [y - alpha * a - beta * b for a, b, y in rows]
     dof = len(pts) - 2
     sd = math.sqrt(sum(e * e for e in res) / dof)
-    t = T975[dof]
+    t = T975.get(dof, 1.96 + 2.4 / dof)
     return alpha, t * sd * math.sqrt(s22 / det), beta, t * sd * math.sqrt(s11 / det), res, sd
 
 

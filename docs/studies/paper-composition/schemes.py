@@ -15,13 +15,14 @@ point to the SSA point of the same E_e,pp, E_e,pb and r, and prints in markdown:
 3. Two-channel fits of x(r) at E_e,pp = E_e,pb = 4 under each scheme on the same r (those the
    paper scheme has): r0 = 1 (`biofilm fit two-channel --r0-fixed`) and, with four r or more,
    r0 free as well; α, β (r0) with 95 % profile intervals, their errors scaled by √(χ²/dof)
-   and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables
-   and JSON (and a PNG of data and curves) are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*: "-with-DIR" for each further
-   PAPER_DIR that gives a fitted point, "-also-DIR" for each --ssa-also. Then the r0 = 1 fits
-   with each r left out in turn (which points the exponents rest on; with four r or more), and once more with one
-   common error in the log-odds, the check that α and β do not hinge on the
-   two-replica errors of single points (the replicas' scatter in logit x is 0.2–0.7 at most
-   points, so a common error is the plainer model of it).
+   and χ²/dof, and (r0 = 1 only) the schemes' difference in units of the scaled errors. Tables,
+   JSON and a PNG of data and curves are written to FIRST_PAPER_DIR/fits/scheme-{paper,ssa}*,
+   named "-with-DIR" for each further PAPER_DIR that gives a fitted point and "-also-DIR" for
+   each --ssa-also. Then the r0 = 1 fits with each r left out in turn (which points the
+   exponents rest on; with four r or more), and once more with one common error in the
+   log-odds: the check that α and β do not hinge on the two-replica errors of single points
+   (the replicas' scatter in logit x is 0.2–0.7 at most points, so one common error is the
+   plainer model of it).
 
 `--ssa-also DIR` (repeatable) takes the SSA's point from DIR where DIR has one of the same E_e,pp,
 E_e,pb and r (K_CL = 30, harmonic bond): the SSA run as long as the paper-scheme runs
@@ -159,13 +160,12 @@ def main():
     # √(χ²/dof), the "± s" after each interval above.
     # With r0 free the Wald errors follow the linearised α–r0 valley and can exceed the profile
     # intervals many times over (see crates/analysis/src/fit.rs), so z is given for r0 = 1 only.
-    for v in ("r0_one",):
-        if ("paper", v) in fitted and ("ssa", v) in fitted:
-            diffs = []
-            for q_name in fitted[("paper", v)]:
-                a, b = fitted[("paper", v)][q_name], fitted[("ssa", v)][q_name]
-                diffs.append(f"{q_name} {(a['value'] - b['value']) / math.hypot(a['stderr_scaled'], b['stderr_scaled']):+.1f}")
-            print(f"| paper − ssa, z (scaled errors) | {v} | " + " | ".join(diffs) + " |")
+    if ("paper", "r0_one") in fitted and ("ssa", "r0_one") in fitted:
+        diffs = []
+        for q_name in fitted[("paper", "r0_one")]:
+            a, b = fitted[("paper", "r0_one")][q_name], fitted[("ssa", "r0_one")][q_name]
+            diffs.append(f"{q_name} {(a['value'] - b['value']) / math.hypot(a['stderr_scaled'], b['stderr_scaled']):+.1f}")
+        print("| paper − ssa, z (scaled errors) | r0_one | " + " | ".join(diffs) + " |")
     if len(rs) >= 4:  # a two-parameter fit needs three r after one is left out
         print()
         print("The weighted r0 = 1 fits with one r left out at a time (α, β; χ²/dof):")
@@ -183,7 +183,7 @@ def main():
     for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
         fit = equal_weight_fit(points)
         if fit is None:
-            print(f"| {name} | under three r |  |  |  |")
+            print(f"| {name} | not fitted: under three r, or an x of 0 or 1 |  |  |  |")
             continue
         alpha, da, beta, db, res, sd = fit
         print(f"| {name} | {alpha:.2f} ± {da:.2f} | {beta:.2f} ± {db:.2f} | "
