@@ -14,7 +14,7 @@ intervals, χ²/dof, the crossover r* (x = 1/2) and ΔAIC = AIC(r0 = 1) − AIC(
 A case the fit refuses (a point whose replicas all give the same x, so that it has no error) gets
 one row saying why. A second table checks the r0 = 1 fit on r < 1 against its weights: the
 fit with each r left out in turn, and the fit with one common error in the log-odds
-(energies.py's `leave_one_out` and `equal_weight_fit`). Standard library only (with energies.py
+(energies.py's `point`, `leave_one_out` and `equal_weight_fit`). Standard library only (with energies.py
 beside it). Usage: python3 fit_cases.py DIR [BIOFILM_BINARY]
 """
 import csv
@@ -24,7 +24,7 @@ import subprocess
 import sys
 
 import studyio
-from energies import equal_weight_fit, leave_one_out
+from energies import equal_weight_fit, leave_one_out, point
 
 
 def main():
@@ -83,8 +83,7 @@ def main():
     print("| K_CL | bond | left out: r → α, β; χ²/dof | equal weights: α | β | residuals in logit x, by r |")
     print("|---|---|---|---|---|---|")
     for points in cases:
-        below = [{"r": float(r["r"]), "x": float(r["x"]), "x_err": float(r["x_err"]), "e_pp": float(r["e_pp"]),
-                  "e_pb": float(r["e_pb"])} for r in points if 0.0 < float(r["r"]) < 1.0]
+        below = [point(r, out, out) for r in points if 0.0 < float(r["r"]) < 1.0]
         head = f"| {float(points[0]['k_cl']):g} | {points[0]['bond']} | "
         if any(p["x_err"] <= 0.0 for p in below):
             print(head + "not fitted: a point without error (its replicas all give the same x) |  |  |  |")

@@ -44,6 +44,11 @@ from energies import (chi2_sf, complete, equal_weight_fit, fit_table, leave_one_
                       weighted_chi2)
 
 
+def study_name(study):
+    """A sweep directory's name, as the tables and fit files give it."""
+    return os.path.basename(os.path.normpath(study))
+
+
 def load(study, keep=lambda row: True):
     """The complete points of a sweep directory that `keep` accepts, each with its forced-break
     counts per channel summed over its replicas."""
@@ -52,7 +57,7 @@ def load(study, keep=lambda row: True):
         if not keep(row):
             continue
         p = point(row, study, study)
-        p["study"] = os.path.basename(os.path.normpath(study))
+        p["study"] = study_name(study)
         for c in ("pp", "pb"):
             p[f"forced_{c}"] = p[f"ended_{c}"] = 0
         for rep in range(p["replicas"]):
@@ -140,11 +145,11 @@ def main():
     fitted = {}
     # Fits from other inputs go to other files: each further paper-scheme sweep that gives a point
     # here adds "-with-DIR", each --ssa-also sweep "-also-DIR".
-    name_of = lambda d: os.path.basename(os.path.normpath(d))  # noqa: E731
     used = {p["study"] for p, _ in base}
-    suffix = "".join(f"-with-{name_of(d)}" for d in papers[1:] if name_of(d) in used)
-    suffix += "".join(f"-also-{name_of(d)}" for d in also)
-    for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+    suffix = "".join(f"-with-{study_name(d)}" for d in papers[1:] if study_name(d) in used)
+    suffix += "".join(f"-also-{study_name(d)}" for d in also)
+    schemes = (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base]))
+    for name, points in schemes:
         table = os.path.join(fits, f"scheme-{name}{suffix}.csv")
         fit, why = fit_table(table, points, exe, *flags, "--plot", table.replace(".csv", ".png"))
         if fit is None:
@@ -172,7 +177,7 @@ def main():
         print()
         print("| scheme | " + " | ".join(f"without r = {r:g}" for r in rs) + " |")
         print("|---|" + "---|" * len(rs))
-        for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+        for name, points in schemes:
             print(f"| {name} | " + " | ".join(cell for _, cell in leave_one_out(points, exe)) + " |")
     print()
     print("The same r0 = 1 fits with one common error in the log-odds (least squares in logit x; "
@@ -180,7 +185,7 @@ def main():
     print()
     print("| scheme | α | β | residuals in logit x, by r | their sd (dof) |")
     print("|---|---|---|---|---|")
-    for name, points in (("paper", [p for p, _ in base]), ("ssa", [s for _, s in base])):
+    for name, points in schemes:
         fit = equal_weight_fit(points)
         if fit is None:
             print(f"| {name} | not fitted: under three r, or an x of 0 or 1 |  |  |  |")
