@@ -15,7 +15,7 @@ use biofilm_engine::simulation::Shear;
 use biofilm_engine::{DpdForce, Integrator, Settings, Simulation, System, Thermo};
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
-use biofilm_model::config::Config;
+use biofilm_model::config::{Config, CoreKind};
 use biofilm_model::dynamics::{Decomposition, Dynamics};
 use biofilm_model::files::variant_from_name;
 use biofilm_model::operations::{CrosslinkUpdater, Sampler};
@@ -96,6 +96,10 @@ pub struct BenchArgs {
     /// --preset paper --box L`).
     #[arg(long, value_enum, default_value = "default")]
     composition: Composition,
+    /// For `biofilm`: the bacteria's excluded-volume core, `wall` (every preset's default) or
+    /// `none` (the bead shell alone), to time what the core costs.
+    #[arg(long, default_value = "wall", value_parser = parse_core)]
+    core: CoreKind,
 }
 
 /// Which biofilm the `biofilm` workload builds.
@@ -106,6 +110,10 @@ pub enum Composition {
     Default,
     /// `biofilm config --preset paper --box L`.
     Paper,
+}
+
+fn parse_core(name: &str) -> Result<CoreKind, String> {
+    variant_from_name(name).ok_or_else(|| format!("`{name}` is not a core (wall, none)"))
 }
 
 fn parse_integrator(name: &str) -> Result<Integrator, String> {
@@ -122,6 +130,9 @@ struct BenchResult {
     dt: f64,
     integrator: Integrator,
     bond_substeps: u32,
+    /// The bacteria's core (the `biofilm` workload only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    core: Option<CoreKind>,
     threads: usize,
     /// Ranks the box was cut over (1: one process, no decomposition).
     ranks: usize,
@@ -168,6 +179,7 @@ impl BenchResult {
             dt: args.dt,
             integrator: args.integrator,
             bond_substeps: args.bond_substeps,
+            core: matches!(args.workload, Workload::Biofilm).then_some(args.core),
             threads: args.threads,
             ranks: 1,
             rank_grid: None,
@@ -393,6 +405,7 @@ fn biofilm_config(args: &BenchArgs) -> Result<Config> {
     config.run.dt = args.dt;
     config.run.integrator = args.integrator;
     config.run.bond_substeps = args.bond_substeps;
+    config.bacteria.core = args.core;
     config.validate()?;
     Ok(config)
 }

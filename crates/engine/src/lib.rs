@@ -7,6 +7,7 @@
 
 #![warn(missing_docs)]
 
+pub mod body_core;
 pub mod bonds;
 pub mod cpu;
 pub mod domain;
@@ -29,6 +30,7 @@ pub mod tensor;
 pub mod thermo;
 mod warm;
 
+pub use body_core::Core;
 pub use bonds::{Bond, BondType, Bonds, Wall};
 pub use dpd::DpdForce;
 pub use error::EngineError;

@@ -206,6 +206,30 @@ impl PeriodicBox {
         self.minimum_image_with_count(d).0
     }
 
+    /// The image of the point `r` inside the box (z first, with the Lees–Edwards shift of x,
+    /// then x and y), for a look-up by position; [`Self::wrap`] also keeps the image counts.
+    #[inline]
+    pub fn wrapped(&self, mut r: [f64; 3]) -> [f64; 3] {
+        let mut sz = (r[2] * self.inverse[2]).floor();
+        r[2] -= sz * self.lengths[2];
+        // Round-off can leave r exactly at L.
+        if r[2] >= self.lengths[2] {
+            r[2] -= self.lengths[2];
+            sz += 1.0;
+        }
+        r[0] -= sz * self.offset;
+        for k in 0..3 {
+            if k < 2 {
+                r[k] -= (r[k] * self.inverse[k]).floor() * self.lengths[k];
+                if r[k] >= self.lengths[k] {
+                    r[k] -= self.lengths[k];
+                }
+            }
+            r[k] = r[k].max(0.0);
+        }
+        r
+    }
+
     /// Moves `r` into the box and updates its image counts so that the unwrapped position
     /// ([`Self::unwrap`]) is unchanged; a crossing of the sheared boundary also changes the
     /// velocity `v` by the velocity jump, so that it is the velocity in the box's frame.

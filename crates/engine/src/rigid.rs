@@ -6,6 +6,7 @@
 //! always set from the body (`r = R + Q(q) d`, `v = V + ω × Q(q) d`), so the DPD thermostat
 //! acts on them; their forces are summed into the body's force and torque.
 
+use crate::body_core::Core;
 use crate::error::EngineError;
 use crate::particles::Particles;
 use crate::pbc::PeriodicBox;
@@ -160,6 +161,9 @@ pub struct RigidBody {
     pub force: Vec3,
     /// Total torque about the centre of mass (space frame).
     pub torque: Vec3,
+    /// The excluded-volume core that keeps other particles out of the body, if it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub core: Option<Core>,
 }
 
 impl RigidBody {
@@ -211,7 +215,19 @@ impl RigidBody {
             conjqm: [0.0; 4],
             force: [0.0; 3],
             torque: [0.0; 3],
+            core: None,
         })
+    }
+
+    /// The body-frame offset from the centre of mass of the point `r` (space frame,
+    /// unwrapped): where a feature placed at `r` now sits in the body, such as a [`Core`]'s ends.
+    pub fn offset_in_body(&self, r: Vec3) -> Vec3 {
+        matvec_t(&rotation_matrix(self.quat), [r[0] - self.com[0], r[1] - self.com[1], r[2] - self.com[2]])
+    }
+
+    /// The body-frame offset `d` turned into the space frame at the current orientation.
+    pub fn offset_in_space(&self, d: Vec3) -> Vec3 {
+        matvec(&rotation_matrix(self.quat), d)
     }
 
     /// Checks a body read back from plain data (`field` names it in errors): one body-frame
@@ -254,6 +270,9 @@ impl RigidBody {
         }
         if let Some(d) = self.offsets.iter().find(|d| !d.iter().all(|x| x.is_finite())) {
             return Err(EngineError::invalid(format!("{field}.offsets"), format!("{d:?}"), "finite components"));
+        }
+        if let Some(core) = &self.core {
+            core.check(&format!("{field}.core"))?;
         }
         Ok(())
     }

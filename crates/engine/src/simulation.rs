@@ -23,6 +23,7 @@
 //! oscillatory shear that frame accelerates, so such a particle misses the frame's acceleration
 //! γ0 ω² Lz for at most a rebuild interval (a few steps).
 
+use crate::body_core::CoreGrid;
 use crate::bonds::BondTally;
 use crate::cpu::{self, Choice, Kernels, Simd};
 use crate::dpd::{DpdForce, PairInputs};
@@ -229,6 +230,8 @@ pub struct Simulation {
     strain: f64,
     strain_at_build: f64,
     kernels: Kernels,
+    /// Scratch of the bodies' excluded-volume cores.
+    cores: CoreGrid,
 }
 
 /// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
@@ -402,6 +405,7 @@ impl Simulation {
             strain,
             strain_at_build: strain,
             kernels: Kernels::detected(),
+            cores: CoreGrid::default(),
         })
     }
 
@@ -874,10 +878,18 @@ impl Simulation {
         }
         let mut bonds =
             if substeps { BondTally::default() } else { sys.bonds.compute(&sys.bx, &sys.particles, &mut force) };
+        // The cores push on particles (beads of other bodies included, which their bodies then
+        // gather) and take the reaction on their own bodies.
+        let p = &sys.particles;
+        let (reaction, core) = self.cores.compute(&sys.bx, &sys.bodies, &p.pos, [0.0; 3], &p.body, &mut force);
         sys.particles.force = force;
         let mut rigid = Sym3::default();
-        for b in &mut sys.bodies {
+        for (b, r) in sys.bodies.iter_mut().zip(reaction.chunks_exact(6)) {
             rigid += b.gather_forces(&sys.particles);
+            for k in 0..3 {
+                b.force[k] += r[k];
+                b.torque[k] += r[3 + k];
+            }
         }
         if substeps && measure {
             bonds = self.compute_bonds();
@@ -893,8 +905,9 @@ impl Simulation {
                 random: pair.random,
                 bonds: bonds.virial,
                 rigid,
+                core: core.virial,
             };
-            self.energies = Energies { pair: pair.energy, bonds: bonds.energy };
+            self.energies = Energies { pair: pair.energy, bonds: bonds.energy, core: core.energy };
         }
     }
 

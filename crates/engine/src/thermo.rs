@@ -98,6 +98,8 @@ pub struct Virials {
     pub bonds: Vec<Sym3>,
     /// Rigid-body correction −Σ s ⊗ f.
     pub rigid: Sym3,
+    /// The bodies' excluded-volume cores, Σ (r − R_com) ⊗ F ([`crate::body_core`]).
+    pub core: Sym3,
 }
 
 /// Energies of one force evaluation (kBT).
@@ -107,6 +109,8 @@ pub struct Energies {
     pub pair: f64,
     /// Bond energy per bond type.
     pub bonds: Vec<f64>,
+    /// Energy of the bodies' excluded-volume cores.
+    pub core: f64,
 }
 
 /// The kinetic sums a [`Thermo`] is made of: Σ m v ⊗ v (peculiar velocities, bodies
@@ -146,6 +150,8 @@ pub struct Thermo {
     pub p_bonds: Vec<Sym3>,
     /// Rigid-body part.
     pub p_rigid: Sym3,
+    /// Part of the bodies' excluded-volume cores.
+    pub p_core: Sym3,
 }
 
 impl Thermo {
@@ -183,12 +189,14 @@ impl Thermo {
             p_random: virials.random * inv_v,
             p_bonds: virials.bonds.iter().map(|&w| w * inv_v).collect(),
             p_rigid: virials.rigid * inv_v,
+            p_core: virials.core * inv_v,
         }
     }
 
     /// The total pressure tensor.
     pub fn pressure_tensor(&self) -> Sym3 {
-        let mut p = self.p_kinetic + self.p_conservative + self.p_dissipative + self.p_random + self.p_rigid;
+        let mut p =
+            self.p_kinetic + self.p_conservative + self.p_dissipative + self.p_random + self.p_rigid + self.p_core;
         for &b in &self.p_bonds {
             p += b;
         }
@@ -202,6 +210,6 @@ impl Thermo {
 
     /// Total potential energy.
     pub fn potential_energy(&self) -> f64 {
-        self.energies.pair + self.energies.bonds.iter().sum::<f64>()
+        self.energies.pair + self.energies.bonds.iter().sum::<f64>() + self.energies.core
     }
 }

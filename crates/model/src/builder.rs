@@ -1,9 +1,9 @@
 //! Builds the biofilm of a [`Config`]: bacteria placed without overlap, sticky beads, EPS
 //! chains that avoid the bacteria, and solvent outside the bacteria only.
 
-use crate::config::Config;
+use crate::config::{Config, CoreKind};
 use biofilm_engine::setup::spherocylinder_shell;
-use biofilm_engine::{BondType, DpdForce, EngineError, ParticleType, PeriodicBox, System};
+use biofilm_engine::{BondType, Core, DpdForce, EngineError, ParticleType, PeriodicBox, System};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -282,7 +282,14 @@ pub fn build_reporting(config: &Config, progress: &mut dyn FnMut(usize, usize)) 
             roles.push(if sticky[k] { Role::Sticky(body as u32) } else { Role::Inert });
             tags.push(tag);
         }
-        sys.add_body(tags)?;
+        let id = sys.add_body(tags)?;
+        if b.core == CoreKind::Wall {
+            // The core on the sphero-cylinder's axis, with the shell's radius: it acts only
+            // inside the surface on which the shell beads sit.
+            let body = &mut sys.bodies[id];
+            let ends = [-h, h].map(|s| body.offset_in_body(std::array::from_fn(|k| o.centre[k] + s * o.axis[k])));
+            body.core = Some(Core::new(ends, b.radius, b.core_range, b.core_strength)?);
+        }
     }
     // Chains: random walks whose beads stay at least half a bead outside every shell.
     let p = &config.polymers;

@@ -57,11 +57,12 @@ impl LegacyValue {
 /// default 8 since then), no settling of a fresh start (`run.settle`) and the paper's harmonic
 /// crosslink (`crosslinks.bond`). [`Config::from_stored_toml`] reads output directories with
 /// them, so that a run or sweep written before a key existed resumes as it ran.
-pub const LEGACY_KEYS: [(&str, &str, LegacyValue); 4] = [
+pub const LEGACY_KEYS: [(&str, &str, LegacyValue); 5] = [
     ("run", "integrator", LegacyValue::Str("velocity-verlet")),
     ("run", "bond_substeps", LegacyValue::Int(1)),
     ("run", "settle", LegacyValue::Float(0.0)),
     ("crosslinks", "bond", LegacyValue::Str("harmonic")),
+    ("bacteria", "core", LegacyValue::Str("none")),
 ];
 
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> ConfigError {
@@ -114,6 +115,30 @@ pub struct Bacteria {
     pub beads: usize,
     /// Sticky-area fraction r: the fraction of each shell's beads that can hold a crosslink.
     pub sticky_fraction: f64,
+    /// What keeps other beads out of a bacterium: an excluded-volume wall on its axis, or the
+    /// bead shell alone.
+    pub core: CoreKind,
+    /// The wall's range w (rc): over this depth below the shell's surface its push rises from 0
+    /// to `core_strength`.
+    pub core_range: f64,
+    /// The wall's full push F_max (kBT/rc), kept from depth w to the axis.
+    pub core_strength: f64,
+}
+
+/// What keeps the fluid and the chains out of a bacterium.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CoreKind {
+    /// Ours (the default in every preset): an excluded-volume core on the axis of the
+    /// sphero-cylinder (`biofilm_engine::Core`) that acts only inside the shell's surface (at
+    /// distances below R from the axis segment) and pushes every bead that is not one of the
+    /// shell's out through it: F = F_max min(δ/w, 1) at the depth δ below the surface. The
+    /// paper's cells are meant to be impenetrable; a shell of soft beads alone is not.
+    Wall,
+    /// The literal bead shell, as the paper describes it: under the fluid's pressure, beads
+    /// squeeze between the shell beads and stay inside (about one per 1000 τ0 per four
+    /// bacteria of the default biofilm). For comparison.
+    None,
 }
 
 /// EPS polymers: freely jointed bead–spring chains.
@@ -283,7 +308,22 @@ impl Default for Interactions {
 
 impl Default for Bacteria {
     fn default() -> Self {
-        Self { count: 4, radius: 2.0, length: 5.0, beads: 440, sticky_fraction: 0.2 }
+        Self {
+            count: 4,
+            radius: 2.0,
+            length: 5.0,
+            beads: 440,
+            sticky_fraction: 0.2,
+            core: CoreKind::Wall,
+            // Ours: the ramp's stiffness F_max/w = 200 kBT/rc² outweighs the curvature of the
+            // shell's own barrier in a gap between three shell beads (3 A (1 − r)/r ≈ 180 at
+            // A = 25, r = 0.29), so a bead that has crossed the shell's bead plane is pushed
+            // back out, and half an rc in it has climbed U = 25 kBT of wall; the push deeper
+            // in, F_max = 100 = 4 A, drives out a bead from anywhere inside. ω·dt = √200 · 0.04
+            // = 0.57 at the long step (MAX_OMEGA_STEP = 0.63).
+            core_range: 0.5,
+            core_strength: 100.0,
+        }
     }
 }
 
@@ -630,6 +670,16 @@ impl Config {
         if !(0.0..=1.0).contains(&b.sticky_fraction) {
             return Err(invalid("bacteria.sticky_fraction", b.sticky_fraction, "a fraction r in [0, 1]"));
         }
+        if b.core == CoreKind::Wall {
+            if !(b.core_range > 0.0 && b.core_range <= b.radius) {
+                return Err(invalid(
+                    "bacteria.core_range",
+                    b.core_range,
+                    format!("a depth in (0, bacteria.radius = {}] (rc)", b.radius),
+                ));
+            }
+            positive("bacteria.core_strength", b.core_strength)?;
+        }
         let p = &self.polymers;
         if p.chains > 0 && p.length < 2 {
             return Err(invalid("polymers.length", p.length, "at least 2 beads per chain"));
@@ -760,8 +810,27 @@ impl Config {
         } else {
             (x.k, format!("the crosslink's K_CL = {}", x.k))
         };
-        let omega = 2.0 * k.sqrt();
         let r = &self.run;
+        let b = &self.bacteria;
+        if b.core == CoreKind::Wall && b.count > 0 {
+            // A bead of unit mass against a body of hundreds: ω = √k, integrated at the full
+            // step (the wall is not a bond: the substeps do not take it).
+            let k_wall = b.core_strength / b.core_range;
+            let omega = k_wall.sqrt();
+            if omega * r.dt > MAX_OMEGA_STEP {
+                return Err(invalid(
+                    "bacteria.core_strength",
+                    b.core_strength,
+                    format!(
+                        "at most {:.1} kBT/rc with core_range = {} at dt = {}: the wall's stiffness core_strength/core_range = {k_wall:.0} kBT/rc² gives ω = {omega:.1} per τ0, and ω·dt must stay ≤ {MAX_OMEGA_STEP} (or raise core_range, or lower run.dt)",
+                        (MAX_OMEGA_STEP / r.dt).powi(2) * b.core_range,
+                        b.core_range,
+                        r.dt
+                    ),
+                ));
+            }
+        }
+        let omega = 2.0 * k.sqrt();
         let h = r.dt / f64::from(r.bond_substeps);
         if omega * h > MAX_OMEGA_STEP {
             let needed = (omega * r.dt / MAX_OMEGA_STEP).ceil();
@@ -826,6 +895,24 @@ impl Config {
                         "sticky_fraction",
                         self.bacteria.sticky_fraction.into(),
                         "sticky-area fraction r in [0, 1]: shell beads that can hold a crosslink",
+                    ),
+                    (
+                        "core",
+                        toml::Value::String(match self.bacteria.core {
+                            CoreKind::Wall => "wall".into(),
+                            CoreKind::None => "none".into(),
+                        }),
+                        "\"wall\" (ours: an excluded-volume core on the axis, acting only inside the shell's surface, pushes every other bead out with F = core_strength · min(δ/core_range, 1) at the depth δ below it, U = F_max δ²/(2w) then F_max (δ − w/2)) or \"none\" (the bead shell alone, which the fluid slowly fills)",
+                    ),
+                    (
+                        "core_range",
+                        self.bacteria.core_range.into(),
+                        "wall: depth w below the shell's surface over which the push rises to core_strength (rc)",
+                    ),
+                    (
+                        "core_strength",
+                        self.bacteria.core_strength.into(),
+                        "wall: full push F_max (kBT/rc); its stiffness F_max/w must keep √(F_max/w)·dt ≤ 0.63",
                     ),
                 ],
             ),

@@ -167,8 +167,12 @@ pub fn part_names() -> Vec<String> {
     let mut names: Vec<String> = ["kinetic", "conservative", "dissipative", "random"].map(String::from).to_vec();
     names.extend(bond_types::NAMES.iter().map(|s| s.to_string()));
     names.push("rigid".into());
+    names.push(CORE_PART.into());
     names
 }
+
+/// The name of the bacteria's excluded-volume cores among the stress parts.
+pub const CORE_PART: &str = "core";
 
 /// A stress time series of one sheared run.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -294,6 +298,7 @@ fn sheared_series(
         parts.extend(th.p_bonds.iter().copied());
         parts.resize(bond_types::NAMES.len() + 4, Default::default());
         parts.push(th.p_rigid);
+        parts.push(th.p_core);
         for (dst, p) in series.parts.iter_mut().zip(&parts) {
             dst.push(-p.0[4]);
         }

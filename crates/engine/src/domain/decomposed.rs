@@ -59,6 +59,7 @@
 
 use super::comm::Comm;
 use super::grid::RankGrid;
+use crate::body_core::{CoreGrid, CoreTally};
 use crate::bonds::{BondTally, Bonds};
 use crate::cpu::{self, Choice, Kernels, Simd};
 use crate::dpd::{DpdForce, PairInputs, PairTally};
@@ -169,7 +170,9 @@ pub struct Decomposed<'c> {
     strain_at_build: f64,
     built_bond_generation: u64,
     pool: rayon::ThreadPool,
-    tally: (PairTally, BondTally, Sym3),
+    tally: (PairTally, BondTally, Sym3, CoreTally),
+    /// Scratch of the bodies' excluded-volume cores.
+    cores: CoreGrid,
     kernels: Kernels,
 }
 
@@ -388,6 +391,7 @@ impl<'c> Decomposed<'c> {
             pool,
             tally: Default::default(),
             kernels: Kernels::detected(),
+            cores: CoreGrid::default(),
         })
     }
 
@@ -916,8 +920,19 @@ impl<'c> Decomposed<'c> {
             (pair, bonds)
         });
         self.return_to_owners(&mut force);
+        // The cores on the particles this rank owns (beads of other bodies included, whose
+        // bodies then gather them); each body's reaction is summed over the ranks with its
+        // beads' forces.
+        let owned = self.n_owned;
+        let p = &self.particles;
+        let (reaction, core) = pool.install(|| {
+            self.cores.compute(&self.global, &self.bodies, &p.pos[..owned], self.origin, &p.body[..owned], &mut force)
+        });
         self.particles.force = force;
-        let (mine, mut rigid) = self.body_sums(&self.particles.force);
+        let (mut mine, mut rigid) = self.body_sums(&self.particles.force);
+        for (m, r) in mine.iter_mut().zip(&reaction) {
+            *m += r;
+        }
         if !self.bodies.is_empty() {
             let total = self.comm.sum(&mine);
             for (b, ft) in self.bodies.iter_mut().zip(total.chunks_exact(6)) {
@@ -935,7 +950,7 @@ impl<'c> Decomposed<'c> {
             } else {
                 bonds
             };
-            self.tally = (pair, bonds, rigid);
+            self.tally = (pair, bonds, rigid, core);
         }
     }
 
@@ -989,7 +1004,7 @@ impl<'c> Decomposed<'c> {
                 rotational += b.rotational_energy();
             }
         }
-        let (pair, bonds, rigid) = &self.tally;
+        let (pair, bonds, rigid, core) = &self.tally;
         let mut mine: Vec<f64> = kin.0.to_vec();
         mine.push(pair.energy);
         for w in [pair.conservative, pair.dissipative, pair.random] {
@@ -1001,7 +1016,11 @@ impl<'c> Decomposed<'c> {
             mine.push(*e);
             mine.extend(w.0);
         }
+        // The cores' energy and virial last.
+        mine.push(core.energy);
+        mine.extend(core.virial.0);
         let total = self.comm.sum(&mine);
+        let at_core = total.len() - 7;
         let sym = |at: usize| Sym3(std::array::from_fn(|k| total[at + k]));
         let kin = sym(0);
         let n_bond_types = bonds.energy.len();
@@ -1011,9 +1030,14 @@ impl<'c> Decomposed<'c> {
             random: sym(19),
             bonds: (0..n_bond_types).map(|t| sym(33 + 7 * t)).collect(),
             rigid: sym(25),
+            core: sym(at_core + 1),
         };
         let rotational = total[31];
-        let energies = Energies { pair: total[6], bonds: (0..n_bond_types).map(|t| total[32 + 7 * t]).collect() };
+        let energies = Energies {
+            pair: total[6],
+            bonds: (0..n_bond_types).map(|t| total[32 + 7 * t]).collect(),
+            core: total[at_core],
+        };
         let kin = KineticSums { tensor: kin, rotational, dof: self.dof };
         Thermo::from_sums(self.step, self.global.volume(), &kin, &virials, &energies)
     }

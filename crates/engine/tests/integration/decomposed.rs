@@ -8,6 +8,7 @@
 //!   and corners): after 100 steps every position and velocity equals the one-process run's
 //!   within 1e-9, and T and P agree to 1e-9 relative. The forces are summed in another order
 //!   on each rank, so the trajectories differ by round-off grown over 100 steps (~1e-13).
+//! - The same with an excluded-volume core in each rod pushing the fluid inside it out.
 //! - Over 40 τ0 (trajectories parted), T and P on 3 ranks within errors of one process.
 //! - For a fixed grid, bit-identical on one and two threads per rank.
 //! - Momentum is conserved to round-off across migrations.
@@ -18,7 +19,7 @@ use crate::common;
 
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;
-use biofilm_engine::{DpdForce, Particles, Settings, Simulation, SimulationState, System};
+use biofilm_engine::{Core, DpdForce, Particles, Settings, Simulation, SimulationState, System};
 
 /// A fluid settled for 1 τ0 in one process, with its pair force and the step reached.
 fn settled(spec: FluidSpec) -> (System, DpdForce, u64) {
@@ -104,6 +105,24 @@ fn polymer_matches_one_process() {
 #[test]
 fn rigid_rods_across_domains_match_one_process() {
     check_against_one_process(settled_system(with_rods()));
+}
+
+#[test]
+fn cores_pushing_beads_out_across_domains_match_one_process() {
+    // The rods of `with_rods` were put into a fluid that fills their insides; with an
+    // excluded-volume core on each axis (the shell's radius, a gentle wall so that beads are
+    // still leaving over the compared steps), the fluid is pushed out through the shells on
+    // every rank that owns it, and the rods take the reaction summed over the ranks.
+    let (mut sys, dpd) = with_rods();
+    for (b, (c, axis)) in
+        sys.bodies.iter_mut().zip([([6.0, 6.0, 6.0], [0.0, 0.0, 1.0]), ([0.3, 11.6, 0.4], [1.0, 0.0, 0.0])])
+    {
+        let ends = [-2.0, 2.0].map(|s| b.offset_in_body(std::array::from_fn(|k| c[k] + s * axis[k])));
+        b.core = Some(Core::new(ends, 1.0, 0.5, 20.0).unwrap());
+    }
+    let start = Simulation::new(sys.clone(), dpd.clone(), settings(1)).unwrap().thermo();
+    assert!(start.energies.core > 10.0, "beads inside the cores at the start: U = {}", start.energies.core);
+    check_against_one_process((sys, dpd, 0));
 }
 
 #[test]

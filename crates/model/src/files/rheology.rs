@@ -5,7 +5,7 @@
 //! frequency modes), `viscosity.csv` (steady), `relaxation.csv` and `gk_moduli.csv`
 //! (Green–Kubo). Values are written with `{}` (shortest round trip).
 
-use crate::rheo::{Estimate, OscillatoryPoint, Series, SteadyPoint, part_names};
+use crate::rheo::{CORE_PART, Estimate, OscillatoryPoint, Series, SteadyPoint, part_names};
 use biofilm_analysis::table::{CsvError, Table};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -33,13 +33,21 @@ pub fn series_csv(s: &Series) -> String {
 pub fn parse_series(path: &str, text: &str) -> Result<Series, CsvError> {
     let t = Table::parse(path, text)?;
     let (c_time, c_strain, c_pp, c_pb) = (t.column("time")?, t.column("strain")?, t.column("n_pp")?, t.column("n_pb")?);
-    let c_parts = part_names().iter().map(|n| t.column(n)).collect::<Result<Vec<_>, _>>()?;
+    // A series written before the bodies had cores has no `core` column: that part was zero.
+    let column = |n: &String| match t.column(n) {
+        Err(_) if n == CORE_PART => Ok(None),
+        c => c.map(Some),
+    };
+    let c_parts = part_names().iter().map(column).collect::<Result<Vec<_>, _>>()?;
     let mut s = Series { parts: vec![Vec::new(); c_parts.len()], ..Series::default() };
     for row in &t.rows {
         s.time.push(t.value(row, c_time, "a number")?);
         s.strain.push(t.value(row, c_strain, "a number")?);
         for (part, &c) in s.parts.iter_mut().zip(&c_parts) {
-            part.push(t.value(row, c, "a number")?);
+            part.push(match c {
+                Some(c) => t.value(row, c, "a number")?,
+                None => 0.0,
+            });
         }
         s.crosslinks.push((t.value(row, c_pp, "a whole number")?, t.value(row, c_pb, "a whole number")?));
     }
@@ -172,6 +180,16 @@ mod tests {
         assert_eq!(e, "stress_p0_r0.csv, line 2, column `strain`: `x` is not a number");
         let e = parse_series("s.csv", "time,strain\n0,0\n").unwrap_err().to_string();
         assert_eq!(e, "s.csv: missing column `n_pp`");
+        // Written before the cores: no `core` column, read as a zero part.
+        let before: Vec<&String> = names.iter().filter(|n| *n != CORE_PART).collect();
+        let mut older = format!(
+            "time,strain,sigma_xz,{},n_pp,n_pb\n",
+            before.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(",")
+        );
+        older += &format!("0.5,0.01,{},{},3,1\n", before.len(), vec!["1"; before.len()].join(","));
+        let s = parse_series("older.csv", &older).unwrap();
+        let core = names.iter().position(|n| n == CORE_PART).unwrap();
+        assert_eq!((s.parts[core][0], s.parts[0][0]), (0.0, 1.0));
     }
 
     #[test]

@@ -5,10 +5,12 @@
 //! unchanged and the crosslink count equal to the events' running balance — and the mean
 //! reported temperature at kBT. `soak_default_biofilm_briefly` runs 2 000 steps (80 τ0) in the suite;
 //! `soak_default_biofilm` (ignored) runs 10^6 (`BIOFILM_SOAK_STEPS` changes that):
-//! `cargo test --release -p biofilm-model --test integration soak:: -- --ignored --nocapture`. It fails today:
-//! the shells leak slowly (README, "Known problem"). `BIOFILM_SOAK_COUNT_LEAKS=1` counts the
-//! beads inside the bacteria instead of stopping at the first, to check every other invariant
-//! over the whole run and measure the leak.
+//! `cargo test --release -p biofilm-model --test integration soak:: -- --ignored --nocapture`.
+//! The bacteria have their excluded-volume core (`bacteria.core = "wall"`, the default), so no
+//! bead may be inside one at any check. `BIOFILM_SOAK_COUNT_LEAKS=1` counts the beads inside the
+//! bacteria instead of stopping at the first, to check every other invariant over the whole run
+//! and measure a leak; `BIOFILM_SOAK_CORE=none` runs the bare bead shells, which leak (about one
+//! bead per 1000 τ0 into the four bacteria), so that the comparison stays reproducible.
 
 use crate::common;
 
@@ -103,7 +105,10 @@ impl Operation for Invariants<'_> {
 /// Runs the default biofilm for `steps` steps with the invariants checked after every window;
 /// returns the temperatures seen and the largest total momentum.
 fn soak(steps: u64) -> (Vec<f64>, f64, usize) {
-    let config = Config::default();
+    let mut config = Config::default();
+    if let Ok(core) = std::env::var("BIOFILM_SOAK_CORE") {
+        config.bacteria.core = biofilm_model::files::variant_from_name(&core).expect("BIOFILM_SOAK_CORE: wall or none");
+    }
     let built = builder::build(&config).unwrap();
     let beads = built.report.n_beads;
     let backbone = config.polymers.chains * (config.polymers.length - 1);

@@ -1,0 +1,444 @@
+//! Excluded-volume cores of rigid bodies: a capsule fixed in a body's frame that pushes every
+//! particle that is not a member of the body out of it, with the opposite force and its torque
+//! on the body.
+//!
+//! A body made of a shell of soft beads is a semi-permeable membrane: under a fluid at positive
+//! pressure, particles squeeze between its beads and stay inside. A [`Core`] closes it. For a
+//! particle at distance d from the capsule's axis segment (radius R), with the penetration
+//! δ = R − d > 0, the force along the outward normal and the energy are (kBT, rc)
+//!
+//! ```text
+//! F(δ) = F_max · min(δ / w, 1),    U(δ) = F_max δ² / (2 w)  for δ ≤ w,  F_max (δ − w/2) beyond,
+//! ```
+//!
+//! a linear ramp of stiffness k = F_max / w over the range w below the surface and a constant
+//! push deeper in: a particle anywhere inside is driven out through the surface, never held in
+//! a pocket, and the force stays bounded, so a particle placed deep inside does not blow the
+//! integration up. Outside the capsule (d ≥ R) the core exerts nothing.
+//!
+//! The body takes −F at the nearest point of its axis. Seen as a pair force between the
+//! particle and the body's centre of mass, its virial is (r − R_com) ⊗ F (symmetrised): the
+//! molecular virial, as the rigid-body correction makes the bead forces'. [`CoreGrid`] finds
+//! the particles near each core in O(N) a step from a grid of the box.
+
+use crate::error::EngineError;
+use crate::pbc::PeriodicBox;
+use crate::rigid::RigidBody;
+use crate::tensor::Sym3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+type Vec3 = [f64; 3];
+
+/// The excluded-volume core of one body: a capsule (axis segment and radius) in the body frame
+/// and the wall law that keeps other particles out of it (see the module documentation).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Core {
+    /// The ends of the axis segment relative to the centre of mass, in the body frame (rc).
+    pub ends: [Vec3; 2],
+    /// Radius R of the capsule (rc): the wall acts at distances below it from the segment.
+    pub radius: f64,
+    /// Range w over which the force rises from 0 at the surface to its full strength (rc).
+    pub range: f64,
+    /// Full strength F_max of the push (kBT/rc), reached at depth w and kept deeper in.
+    pub strength: f64,
+}
+
+impl Core {
+    /// A core, checked: finite ends, a positive radius, a range in (0, radius] and a positive
+    /// finite strength (`field` names it in errors).
+    pub fn new(ends: [Vec3; 2], radius: f64, range: f64, strength: f64) -> Result<Self, EngineError> {
+        let core = Self { ends, radius, range, strength };
+        core.check("core")?;
+        Ok(core)
+    }
+
+    /// Checks a core read back from plain data; `field` names it in errors.
+    pub(crate) fn check(&self, field: &str) -> Result<(), EngineError> {
+        if !self.ends.iter().flatten().all(|x| x.is_finite()) {
+            return Err(EngineError::invalid(
+                format!("{field}.ends"),
+                format!("{:?}", self.ends),
+                "finite coordinates",
+            ));
+        }
+        if !(self.radius > 0.0 && self.radius.is_finite()) {
+            return Err(EngineError::invalid(format!("{field}.radius"), self.radius, "a positive finite radius (rc)"));
+        }
+        if !(self.range > 0.0 && self.range <= self.radius) {
+            return Err(EngineError::invalid(
+                format!("{field}.range"),
+                self.range,
+                format!("a range in (0, radius = {}] (rc)", self.radius),
+            ));
+        }
+        if !(self.strength > 0.0 && self.strength.is_finite()) {
+            return Err(EngineError::invalid(
+                format!("{field}.strength"),
+                self.strength,
+                "a positive finite force (kBT/rc)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The stiffness k = F_max / w of the ramp (kBT/rc²): a particle of mass m pressed into
+    /// the wall oscillates at ω = √(k/m), which the time step must resolve.
+    pub fn stiffness(&self) -> f64 {
+        self.strength / self.range
+    }
+
+    /// The outward force magnitude and the energy at penetration depth `delta` > 0.
+    #[inline]
+    fn push(&self, delta: f64) -> (f64, f64) {
+        if delta <= self.range {
+            (self.strength * delta / self.range, 0.5 * self.strength * delta * delta / self.range)
+        } else {
+            (self.strength, self.strength * (delta - 0.5 * self.range))
+        }
+    }
+}
+
+/// A core placed in space for one step: its first end (wrapped into the box), its axis vector,
+/// that end relative to the body's centre of mass, and the law.
+#[derive(Clone, Copy)]
+struct Placed<'a> {
+    body: u32,
+    start: Vec3,
+    axis: Vec3,
+    axis2: f64,
+    start_from_com: Vec3,
+    core: &'a Core,
+}
+
+/// One particle inside a core: storage index, body, force on the particle, lever arm of the
+/// reaction about the body's centre, the particle relative to the body's centre, energy.
+struct Hit {
+    index: usize,
+    body: u32,
+    force: Vec3,
+    lever: Vec3,
+    from_com: Vec3,
+    energy: f64,
+}
+
+/// What one evaluation of the cores gave besides the forces.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CoreTally {
+    /// Virial Σ (r − R_com) ⊗ F, symmetrised (the molecular virial of the wall forces).
+    pub virial: Sym3,
+    /// Energy (kBT).
+    pub energy: f64,
+    /// Particles inside some core.
+    pub inside: usize,
+}
+
+/// The edge a grid cell aims at (rc): the cells are marked for each core they can touch, so
+/// finer cells test fewer particles against cores, coarser ones mark faster.
+const CELL: f64 = 1.0;
+
+/// A grid over the box that lists, per cell, the cores that can reach into it: scratch kept
+/// between steps by whoever evaluates the cores.
+#[derive(Clone, Debug, Default)]
+pub struct CoreGrid {
+    n: [usize; 3],
+    edge: Vec3,
+    /// Per cell, the start of its run in `bodies` (one more entry than cells).
+    start: Vec<u32>,
+    bodies: Vec<u32>,
+    marks: Vec<(u32, u32)>,
+}
+
+impl CoreGrid {
+    /// Adds the core forces on the particles at `pos` (+ `origin`: a domain's frame) with the
+    /// bodies `body` (`crate::NO_BODY` for free particles) into `force`, and returns each
+    /// body's reaction (force, torque; six values per body, zero for bodies without a core)
+    /// and the tally. A body's own members are never pushed by its core. Hits are summed in
+    /// storage order, so the result does not depend on the thread count.
+    pub fn compute(
+        &mut self,
+        bx: &PeriodicBox,
+        bodies: &[RigidBody],
+        pos: &[Vec3],
+        origin: Vec3,
+        body: &[u32],
+        force: &mut [Vec3],
+    ) -> (Vec<f64>, CoreTally) {
+        let mut reaction = vec![0.0; 6 * bodies.len()];
+        let placed: Vec<Placed> = bodies.iter().enumerate().filter_map(|(k, b)| place(bx, k, b)).collect();
+        if placed.is_empty() {
+            return (reaction, CoreTally::default());
+        }
+        self.mark(bx, &placed);
+        let grid = &*self;
+        let by_body: Vec<usize> = {
+            let mut v = vec![usize::MAX; bodies.len()];
+            for (k, c) in placed.iter().enumerate() {
+                v[c.body as usize] = k;
+            }
+            v
+        };
+        let (placed, by_body) = (&placed, &by_body);
+        let hits: Vec<Hit> = pos
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .flat_map_iter(|(i, r)| {
+                let r: Vec3 = std::array::from_fn(|k| r[k] + origin[k]);
+                let cell = grid.cell_of(bx, r);
+                let range = grid.start[cell] as usize..grid.start[cell + 1] as usize;
+                let me = body[i];
+                grid.bodies[range].iter().filter(move |&&b| b != me).filter_map(move |&b| {
+                    let c = &placed[by_body[b as usize]];
+                    hit(bx, c, i, r)
+                })
+            })
+            .collect();
+        let mut tally = CoreTally { inside: hits.len(), ..CoreTally::default() };
+        for h in &hits {
+            let (f, t) = reaction.split_at_mut(6 * h.body as usize).1.split_at_mut(3);
+            let torque = cross(h.lever, h.force);
+            for k in 0..3 {
+                force[h.index][k] += h.force[k];
+                f[k] -= h.force[k];
+                t[k] -= torque[k];
+            }
+            tally.virial.add_sym_outer(h.from_com, h.force);
+            tally.energy += h.energy;
+        }
+        (reaction, tally)
+    }
+
+    /// The cell of a point (wrapped into the box first).
+    #[inline]
+    fn cell_of(&self, bx: &PeriodicBox, r: Vec3) -> usize {
+        let w = bx.wrapped(r);
+        let c: [usize; 3] = std::array::from_fn(|k| ((w[k] / self.edge[k]) as usize).min(self.n[k] - 1));
+        (c[2] * self.n[1] + c[1]) * self.n[0] + c[0]
+    }
+
+    /// Lists, per cell, the cores whose capsule can reach into it: the cells of each capsule's
+    /// bounding box whose centre lies within the radius plus half the cell's diagonal of the
+    /// axis, with the Lees–Edwards shift of rows in other z periods.
+    fn mark(&mut self, bx: &PeriodicBox, placed: &[Placed]) {
+        let l = bx.lengths();
+        self.n = std::array::from_fn(|k| ((l[k] / CELL).floor() as usize).max(1));
+        self.edge = std::array::from_fn(|k| l[k] / self.n[k] as f64);
+        let [nx, ny, nz] = self.n;
+        let e = self.edge;
+        let reach_pad = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+        let offset = bx.shear_offset();
+        self.marks.clear();
+        for c in placed {
+            let end = add(c.start, c.axis);
+            let reach = c.core.radius + reach_pad;
+            let lo: Vec3 = std::array::from_fn(|k| c.start[k].min(end[k]) - c.core.radius);
+            let hi: Vec3 = std::array::from_fn(|k| c.start[k].max(end[k]) + c.core.radius);
+            let cells = |k: usize, lo: f64, hi: f64| (lo / e[k]).floor() as i64..=(hi / e[k]).floor() as i64;
+            for iz in cells(2, lo[2], hi[2]) {
+                // A row in the z period p holds the images of points shifted by p times the
+                // offset along x.
+                let period = iz.div_euclid(nz as i64);
+                let shift = period as f64 * offset;
+                let zc = (iz as f64 + 0.5) * e[2];
+                for iy in cells(1, lo[1], hi[1]) {
+                    let yc = (iy as f64 + 0.5) * e[1];
+                    for ix in cells(0, lo[0] - shift, hi[0] - shift) {
+                        let centre = [(ix as f64 + 0.5) * e[0] + shift, yc, zc];
+                        let d = sub(centre, c.start);
+                        if segment_distance2(d, c.axis, c.axis2) > reach * reach {
+                            continue;
+                        }
+                        let w = [ix.rem_euclid(nx as i64), iy.rem_euclid(ny as i64), iz.rem_euclid(nz as i64)];
+                        let cell = (w[2] as usize * ny + w[1] as usize) * nx + w[0] as usize;
+                        self.marks.push((cell as u32, c.body));
+                    }
+                }
+            }
+        }
+        self.marks.sort_unstable();
+        self.marks.dedup();
+        let cells = nx * ny * nz;
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        for &(cell, _) in &self.marks {
+            self.start[cell as usize + 1] += 1;
+        }
+        for k in 0..cells {
+            self.start[k + 1] += self.start[k];
+        }
+        self.bodies.clear();
+        self.bodies.extend(self.marks.iter().map(|&(_, b)| b));
+    }
+}
+
+/// The core of body `k` placed in space, or None without one.
+fn place<'a>(bx: &PeriodicBox, k: usize, b: &'a RigidBody) -> Option<Placed<'a>> {
+    let core = b.core.as_ref()?;
+    let [a, e] = core.ends.map(|x| b.offset_in_space(x));
+    let start_unwrapped = add(b.com, a);
+    let axis = sub(e, a);
+    Some(Placed {
+        body: k as u32,
+        start: bx.wrapped(start_unwrapped),
+        axis,
+        axis2: dot(axis, axis),
+        start_from_com: a,
+        core,
+    })
+}
+
+/// The push of core `c` on the particle `i` at `r`, if it is inside.
+#[inline]
+fn hit(bx: &PeriodicBox, c: &Placed, i: usize, r: Vec3) -> Option<Hit> {
+    let d = bx.minimum_image(sub(r, c.start));
+    let t = if c.axis2 > 0.0 { (dot(d, c.axis) / c.axis2).clamp(0.0, 1.0) } else { 0.0 };
+    let q: Vec3 = std::array::from_fn(|k| d[k] - t * c.axis[k]);
+    let dist2 = dot(q, q);
+    let radius = c.core.radius;
+    if dist2 >= radius * radius {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let normal = if dist > 1e-12 * radius { q.map(|x| x / dist) } else { perpendicular(c.axis) };
+    let (f, energy) = c.core.push(radius - dist);
+    let lever: Vec3 = std::array::from_fn(|k| c.start_from_com[k] + t * c.axis[k]);
+    Some(Hit { index: i, body: c.body, force: normal.map(|x| f * x), lever, from_com: add(lever, q), energy })
+}
+
+/// The squared distance from the point `d` (relative to a segment's start) to the segment
+/// `axis` (with |axis|² = `axis2`).
+#[inline]
+fn segment_distance2(d: Vec3, axis: Vec3, axis2: f64) -> f64 {
+    let t = if axis2 > 0.0 { (dot(d, axis) / axis2).clamp(0.0, 1.0) } else { 0.0 };
+    let q: Vec3 = std::array::from_fn(|k| d[k] - t * axis[k]);
+    dot(q, q)
+}
+
+/// A unit vector perpendicular to `v` (any one, chosen the same way every time): the way out
+/// for a particle exactly on the axis.
+fn perpendicular(v: Vec3) -> Vec3 {
+    let k = (0..3).min_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs())).unwrap_or(0);
+    let mut e = [0.0; 3];
+    e[k] = 1.0;
+    let p = cross(v, e);
+    let n = dot(p, p).sqrt();
+    if n > 0.0 { p.map(|x| x / n) } else { e }
+}
+
+fn add(a: Vec3, b: Vec3) -> Vec3 {
+    std::array::from_fn(|k| a[k] + b[k])
+}
+
+fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    std::array::from_fn(|k| a[k] - b[k])
+}
+
+fn dot(a: Vec3, b: Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::NO_BODY;
+
+    /// A rod of beads along x centred in a box of 10, with a core of radius 1 on its axis.
+    fn rod() -> RigidBody {
+        let positions: Vec<Vec3> = (0..5).map(|k| [3.0 + k as f64, 5.0, 5.0]).collect();
+        let mut b = RigidBody::new((0..5).collect(), &positions, &[1.0; 5]).unwrap();
+        let ends = [[4.0, 5.0, 5.0], [6.0, 5.0, 5.0]].map(|e| b.offset_in_body(e));
+        b.core = Some(Core::new(ends, 1.0, 0.25, 40.0).unwrap());
+        b
+    }
+
+    fn evaluate(bx: &PeriodicBox, b: &RigidBody, r: Vec3) -> (Vec3, Vec<f64>, CoreTally) {
+        let mut force = vec![[0.0; 3]];
+        let (reaction, tally) =
+            CoreGrid::default().compute(bx, std::slice::from_ref(b), &[r], [0.0; 3], &[NO_BODY], &mut force);
+        (force[0], reaction, tally)
+    }
+
+    #[test]
+    fn the_push_follows_the_law_and_the_body_takes_the_reaction() {
+        let bx = PeriodicBox::cubic(10.0, 2.0).unwrap();
+        let b = rod();
+        // Depth 0.1 below the cylinder's surface: a ramp force 40 · 0.1/0.25 = 16 along +y.
+        let (f, reaction, tally) = evaluate(&bx, &b, [5.5, 5.9, 5.0]);
+        assert!((f[1] - 16.0).abs() < 1e-9 && f[0].abs() < 1e-12 && f[2].abs() < 1e-12, "{f:?}");
+        assert!((tally.energy - 0.5 * 40.0 * 0.01 / 0.25).abs() < 1e-9);
+        assert!((reaction[1] + 16.0).abs() < 1e-9);
+        // The reaction acts at the axis point (5.5, 5, 5): 0.5 from the centre along x, so the
+        // torque about the centre is (0.5, 0, 0) × (0, −16, 0) = (0, 0, −8).
+        assert!((reaction[5] + 8.0).abs() < 1e-9, "{reaction:?}");
+        // The virial of the pair (particle, centre of mass): (r − R) ⊗ F with r − R = (0.5, 0.9,
+        // 0), symmetrised: yy = 0.9 · 16, xy = ½ · 0.5 · 16.
+        let w = tally.virial.0;
+        assert!((w[1] - 14.4).abs() < 1e-9 && (w[3] - 4.0).abs() < 1e-9, "{w:?}");
+        assert!(w[0].abs() < 1e-12 && w[2].abs() < 1e-12 && w[4].abs() < 1e-12 && w[5].abs() < 1e-12, "{w:?}");
+        // Deep inside, in a cap: the full strength, and U = F_max (δ − w/2).
+        let (f, _, tally) = evaluate(&bx, &b, [6.5, 5.0, 5.0]);
+        assert!((f[0] - 40.0).abs() < 1e-9, "{f:?}");
+        assert!((tally.energy - 40.0 * (0.5 - 0.125)).abs() < 1e-9);
+        // Outside: nothing.
+        let (f, reaction, tally) = evaluate(&bx, &b, [5.0, 6.01, 5.0]);
+        assert_eq!((f, tally.inside), ([0.0; 3], 0));
+        assert!(reaction.iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn the_force_is_minus_the_gradient_of_the_energy() {
+        let bx = PeriodicBox::cubic(10.0, 2.0).unwrap();
+        let b = rod();
+        for r in [[5.2, 5.3, 5.6], [6.4, 5.2, 4.9], [4.1, 4.5, 5.3]] {
+            let (f, _, _) = evaluate(&bx, &b, r);
+            for k in 0..3 {
+                let h = 1e-6;
+                let mut up = r;
+                up[k] += h;
+                let mut down = r;
+                down[k] -= h;
+                let grad = (evaluate(&bx, &b, up).2.energy - evaluate(&bx, &b, down).2.energy) / (2.0 * h);
+                assert!((f[k] + grad).abs() < 1e-5, "at {r:?}, axis {k}: force {} against −dU {}", f[k], -grad);
+            }
+        }
+    }
+
+    #[test]
+    fn a_core_reaches_across_a_sheared_boundary() {
+        // The rod near the top of a sheared box: a particle wrapped to the bottom, whose image
+        // is shifted by the Lees–Edwards offset, is still found inside.
+        let mut bx = PeriodicBox::cubic(10.0, 2.0).unwrap();
+        bx.set_shear(0.33, 0.0);
+        let positions: Vec<Vec3> = (0..5).map(|k| [3.0 + k as f64, 5.0, 9.8]).collect();
+        let mut b = RigidBody::new((0..5).collect(), &positions, &[1.0; 5]).unwrap();
+        b.core =
+            Some(Core::new([[4.0, 5.0, 9.8], [6.0, 5.0, 9.8]].map(|e| b.offset_in_body(e)), 1.0, 0.25, 40.0).unwrap());
+        // The point (5, 5, 10.3) is (5 − 3.3, 5, 0.3) in the box.
+        let (f, _, tally) = evaluate(&bx, &b, [5.0 - 3.3, 5.0, 0.3]);
+        assert_eq!(tally.inside, 1);
+        assert!((f[2] - 40.0).abs() < 1e-9, "{f:?}");
+    }
+
+    #[test]
+    fn members_are_not_pushed_by_their_own_core() {
+        let bx = PeriodicBox::cubic(10.0, 2.0).unwrap();
+        let b = rod();
+        let mut force = vec![[0.0; 3]; 2];
+        let (_, tally) = CoreGrid::default().compute(
+            &bx,
+            std::slice::from_ref(&b),
+            &[[5.0, 5.2, 5.0], [5.0, 5.2, 5.0]],
+            [0.0; 3],
+            &[0, NO_BODY],
+            &mut force,
+        );
+        assert_eq!(tally.inside, 1);
+        assert_eq!(force[0], [0.0; 3]);
+    }
+}
