@@ -128,6 +128,27 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
         None
     };
 
+    // What is inside the bacteria, frame by frame, and the solvent around them.
+    if gsd_path.exists() && config.bacteria.count > 0 {
+        let b = &config.bacteria;
+        let contents = trajectory::bacteria_contents(&gsd_path, b.radius, b.length)?;
+        let mut csv = Table::new("bacteria.csv", ["step", "time", "inside"].map(String::from).to_vec());
+        for c in &contents {
+            csv.push(&[c.step.to_string(), (c.step as f64 * config.run.dt).to_string(), c.inside.to_string()]);
+        }
+        write_atomic(&out.join("bacteria.csv"), &csv.to_csv())?;
+        write_atomic(&out.join("surface_density.csv"), &surface_density_csv(&contents, &config))?;
+        let most = contents.iter().map(|c| c.inside).max().unwrap_or(0);
+        let last = contents.last().map_or(0, |c| c.inside);
+        notes.push(format!(
+            "solvent and polymer beads inside the bacteria (deeper than 0.5 rc below a shell's surface; bacteria.csv): \
+             {last} in the last of {} frames, at most {most} (bacteria.core = {:?}); the solvent's density against the \
+             distance from a bacterium's surface is in surface_density.csv",
+            contents.len(),
+            b.core
+        ));
+    }
+
     // Figures.
     let mut figures = Vec::new();
     let column_series = |label: &str, value: fn(&timeseries::Row) -> f64| Series {
@@ -165,4 +186,27 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     let md = out.join("report.md");
     write_atomic(&md, &report.markdown())?;
     Ok(md)
+}
+
+/// `surface_density.csv`: the solvent's number density against the signed distance s = d − R
+/// from a bacterium's surface (bin centres, rc), the mean over the frames of each frame's count
+/// in the bin over the bin's volume around all the bacteria (π (e₁² − e₀²) Lc + 4/3 π (e₁³ − e₀³)
+/// each, e the distance from the axis), and its standard error over the frames.
+fn surface_density_csv(contents: &[trajectory::BacteriaContents], config: &Config) -> String {
+    use std::f64::consts::PI;
+    let b = &config.bacteria;
+    let width = trajectory::SURFACE_PROFILE_BIN;
+    let bins = contents.first().map_or(0, |c| c.solvent_by_distance.len());
+    let mut csv = Table::new("surface_density.csv", ["s", "density", "stderr"].map(String::from).to_vec());
+    for k in 0..bins {
+        let (e0, e1) = (k as f64 * width, (k + 1) as f64 * width);
+        let volume =
+            b.count as f64 * (PI * (e1 * e1 - e0 * e0) * b.length + 4.0 / 3.0 * PI * (e1.powi(3) - e0.powi(3)));
+        let rho: Vec<f64> = contents.iter().map(|c| c.solvent_by_distance[k] as f64 / volume).collect();
+        let n = rho.len() as f64;
+        let mean = rho.iter().sum::<f64>() / n;
+        let var = if n > 1.0 { rho.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+        csv.push(&[(0.5 * (e0 + e1) - b.radius).to_string(), mean.to_string(), (var / n).sqrt().to_string()]);
+    }
+    csv.to_csv()
 }

@@ -139,6 +139,104 @@ pub fn last_frame_network(path: &Path) -> Result<(u64, Network)> {
     Ok((step, Network { nodes, edges, box_lengths: l }))
 }
 
+/// Bins of [`BacteriaContents::solvent_by_distance`]: the signed distance s = d − R of a solvent
+/// bead from a bacterium's surface (d its distance from the axis segment), from −R to
+/// [`SURFACE_PROFILE_REACH`] in steps of this (rc).
+pub const SURFACE_PROFILE_BIN: f64 = 0.05;
+
+/// How far outside a bacterium's surface the solvent profile reaches (rc).
+pub const SURFACE_PROFILE_REACH: f64 = 3.0;
+
+/// What one frame says about the inside of the bacteria.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BacteriaContents {
+    /// The frame's step.
+    pub step: u64,
+    /// Solvent and polymer beads deeper than half a bead spacing (0.5 rc) below the surface of
+    /// some bacterium: beads that have entered it.
+    pub inside: usize,
+    /// Solvent beads per bin of their signed distance s = d − R from each bacterium's surface
+    /// (a bead near two bacteria counts for each), bins of [`SURFACE_PROFILE_BIN`] from s = −R.
+    pub solvent_by_distance: Vec<u64>,
+}
+
+/// [`BacteriaContents`] of every frame of a trajectory whose bacteria are sphero-cylinders of
+/// radius `radius` and cylinder length `length`. Each bacterium's axis is the principal axis of
+/// least inertia of its beads, through their centre, in each frame.
+pub fn bacteria_contents(path: &Path, radius: f64, length: f64) -> Result<Vec<BacteriaContents>> {
+    let gsd = GsdReader::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let bins = ((radius + SURFACE_PROFILE_REACH) / SURFACE_PROFILE_BIN).round() as usize;
+    let half = 0.5 * length;
+    let mut out = Vec::new();
+    for f in 0..gsd.frames() {
+        let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
+        let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
+        let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
+        if bx.len() < 6 {
+            bail!(
+                "{}: frame {f} has a configuration/box of {} values, not Lx, Ly, Lz and the tilts",
+                path.display(),
+                bx.len()
+            );
+        }
+        let l: [f64; 3] = std::array::from_fn(|k| bx[k] as f64);
+        let mut pbox =
+            biofilm_engine::PeriodicBox::new(l, 0.0).with_context(|| format!("{}: frame {f}", path.display()))?;
+        // GSD's xz tilt is the Lees–Edwards offset over Lz: the strain.
+        pbox.set_shear(bx[4] as f64, 0.0);
+        let typeid = gsd.read_u32(f, "particles/typeid")?.with_context(|| need("particles/typeid"))?;
+        let body = gsd.read_i32(f, "particles/body")?.with_context(|| need("particles/body"))?;
+        let pos = gsd.read_f32(f, "particles/position")?.with_context(|| need("particles/position"))?;
+        let image = gsd.read_i32(f, "particles/image")?.with_context(|| need("particles/image"))?;
+        let n = typeid.len();
+        if body.len() != n || pos.len() != 3 * n || image.len() != 3 * n {
+            bail!("{}: frame {f} has chunks of inconsistent lengths", path.display());
+        }
+        let wrapped = |i: usize| -> [f64; 3] { std::array::from_fn(|k| pos[3 * i + k] as f64) };
+        let mut members: Vec<Vec<[f64; 3]>> = Vec::new();
+        for i in (0..n).filter(|&i| body[i] >= 0) {
+            let b = body[i] as usize;
+            if members.len() <= b {
+                members.resize(b + 1, Vec::new());
+            }
+            members[b].push(pbox.unwrap(wrapped(i), std::array::from_fn(|k| image[3 * i + k])));
+        }
+        // Each bacterium's axis segment: its centre and unit axis.
+        let mut axes = Vec::new();
+        for (b, m) in members.iter().enumerate() {
+            let body = biofilm_engine::RigidBody::new((0..m.len() as u32).collect(), m, &vec![1.0; m.len()])
+                .with_context(|| format!("{}: frame {f}, bacterium {b}", path.display()))?;
+            let k = (0..3).min_by(|&x, &y| body.inertia[x].total_cmp(&body.inertia[y])).unwrap_or(0);
+            let rot = biofilm_engine::rigid::rotation_matrix(body.quat);
+            axes.push((body.com, [rot[0][k], rot[1][k], rot[2][k]]));
+        }
+        let mut contents = BacteriaContents { step, inside: 0, solvent_by_distance: vec![0; bins] };
+        for i in 0..n {
+            let kind = typeid[i];
+            if body[i] >= 0 || (kind != u32::from(types::SOLVENT) && kind != u32::from(types::POLYMER)) {
+                continue;
+            }
+            let r = wrapped(i);
+            let mut entered = false;
+            for (com, u) in &axes {
+                let d = pbox.minimum_image(std::array::from_fn(|k| r[k] - com[k]));
+                let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-half, half);
+                let e = (0..3).map(|k| (d[k] - t * u[k]).powi(2)).sum::<f64>().sqrt();
+                entered |= e <= radius - 0.5;
+                if kind == u32::from(types::SOLVENT) {
+                    let bin = ((e / SURFACE_PROFILE_BIN).floor()) as usize;
+                    if let Some(c) = contents.solvent_by_distance.get_mut(bin) {
+                        *c += 1;
+                    }
+                }
+            }
+            contents.inside += usize::from(entered);
+        }
+        out.push(contents);
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,6 +281,44 @@ mod tests {
         std::fs::remove_file(&path).unwrap();
         assert_eq!(step, 7);
         net
+    }
+
+    #[test]
+    fn beads_inside_a_bacterium_are_counted_and_the_solvent_binned_by_distance() {
+        // A shell of radius 1.5 and cylinder 2 along x at the centre of a box of 8, tilted
+        // (the frame's axis is found from the beads); solvent on the axis (inside), 0.275 below
+        // the surface (not deep enough to count) and 1.225 outside it, and a polymer bead in a
+        // cap (inside). Distances mid-bin: the frame's positions are f32.
+        let types = ["S", "P", "B", "BS"].iter().map(|n| ParticleType { name: (*n).into(), mass: 1.0 }).collect();
+        let mut sys = System::new(PeriodicBox::cubic(8.0, 2.0).unwrap(), types).unwrap();
+        for name in bond_kind::NAMES {
+            sys.bonds.add_type(name, BondType::harmonic(30.0, 0.5)).unwrap();
+        }
+        let u = [0.8, 0.6, 0.0];
+        let w = [0.0, 0.0, 1.0];
+        let at = |along: f64, off: f64| -> [f64; 3] { std::array::from_fn(|k| 4.0 + along * u[k] + off * w[k]) };
+        for p in biofilm_engine::setup::spherocylinder_shell(1.5, 2.0, 200) {
+            // The shell is built along z: z → u, x → w.
+            let r = std::array::from_fn(|k| 4.0 + p[2] * u[k] + p[0] * w[k] + p[1] * [0.6, -0.8, 0.0][k]);
+            let t = sys.add_particle(r, types::BACTERIUM).unwrap();
+            let i = sys.particles.index_of(t);
+            sys.particles.body[i] = 0;
+        }
+        sys.add_particle(at(0.3, 0.0), types::SOLVENT).unwrap();
+        sys.add_particle(at(-0.5, 1.225), types::SOLVENT).unwrap();
+        sys.add_particle(at(0.0, 2.725), types::SOLVENT).unwrap();
+        sys.add_particle(at(1.6, 0.2), types::POLYMER).unwrap();
+        let path = std::env::temp_dir().join(format!("biofilm-contents-{}.gsd", std::process::id()));
+        GsdWriter::create(&path, "test").unwrap().write_frame(3, &sys, &bond_kind::NAMES).unwrap();
+        let c = bacteria_contents(&path, 1.5, 2.0).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!((c.len(), c[0].step, c[0].inside), (1, 3, 2));
+        let bin = |e: f64| (e / SURFACE_PROFILE_BIN).floor() as usize;
+        let hist = &c[0].solvent_by_distance;
+        assert_eq!(hist.iter().sum::<u64>(), 3, "the three solvent beads, the polymer bead not");
+        for e in [0.0, 1.225, 2.725] {
+            assert_eq!(hist[bin(e)], 1, "a solvent bead at {e} from the axis");
+        }
     }
 
     #[test]
