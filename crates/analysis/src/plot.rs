@@ -226,19 +226,18 @@ fn draw<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64> + ValueFormatter
 
 /// Time series on linear axes, one line per series (e.g. N_pp(t) and N_pb(t), or Rg(t)).
 pub fn time_series(path: &Path, title: &str, y_label: &str, series: &[Series]) -> Result<Vec<PathBuf>, PlotError> {
-    save(
-        path,
-        &Figure {
-            title,
-            x_label: "t (τ0)",
-            y_label,
-            log_y: false,
-            steps: false,
-            lines: series,
-            dashed: &[],
-            points: &[],
-        },
-    )
+    lines(path, title, "t (τ0)", y_label, series)
+}
+
+/// Curves against any variable on linear axes, one line per series (e.g. a density profile).
+pub fn lines(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+) -> Result<Vec<PathBuf>, PlotError> {
+    save(path, &Figure { title, x_label, y_label, log_y: false, steps: false, lines: series, dashed: &[], points: &[] })
 }
 
 /// Survival curves S(t) as steps on a logarithmic y axis (points with S = 0 are not drawn);

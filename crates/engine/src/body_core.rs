@@ -100,11 +100,13 @@ impl Core {
     }
 }
 
-/// A core placed in space for one step: its first end (wrapped into the box), its axis vector,
-/// that end relative to the body's centre of mass, and the law.
+/// A core placed in space for one step: its ends, its first end wrapped into the box, its axis
+/// vector, that end relative to the body's centre of mass, and the law.
 #[derive(Clone, Copy)]
 struct Placed<'a> {
     body: u32,
+    /// The ends, unwrapped (for the test of how far the core moved).
+    ends: [Vec3; 2],
     start: Vec3,
     axis: Vec3,
     axis2: f64,
@@ -134,20 +136,47 @@ pub struct CoreTally {
     pub inside: usize,
 }
 
-/// The edge a grid cell aims at (rc): the cells are marked for each core they can touch, so
-/// finer cells test fewer particles against cores, coarser ones mark faster.
-const CELL: f64 = 1.0;
+/// The edge a grid cell aims at (rc): finer cells send fewer particles to the distance test
+/// (only those in cells that can reach a core), coarser ones mark faster. At least the padding
+/// the look-up needs (particles stray up to half a skin outside the box between rebuilds).
+const CELL: f64 = 0.5;
 
-/// A grid over the box that lists, per cell, the cores that can reach into it: scratch kept
-/// between steps by whoever evaluates the cores.
+/// How far the cores may move (their ends, plus the Lees–Edwards offset's change) before the
+/// grid is marked again (rc): the cells are marked for a reach this much larger, so between
+/// markings every particle inside a core is still in a cell listed for it. A body of hundreds
+/// of beads moves about 0.002 rc a step at dt = 0.04, so a marking lasts tens of steps, while
+/// the cells listed reach little beyond the first layer of fluid outside a shell.
+const MARGIN: f64 = 0.1;
+
+/// Particles per parallel task of the look-up.
+const CHUNK: usize = 1024;
+
+/// A grid over the box, one cell wider on every side (the padding holds the images of the
+/// cells across each face, so a particle slightly outside the box needs no wrapping), that
+/// lists per cell the cores that can reach into it: scratch kept between steps by whoever
+/// evaluates the cores, marked again when the cores have moved farther than [`MARGIN`].
 #[derive(Clone, Debug, Default)]
 pub struct CoreGrid {
+    /// Cells along each axis inside the box (the padded grid has two more).
     n: [usize; 3],
+    /// n + 2 per axis, as floats (the look-up's bounds) and as the index strides.
+    padded: Vec3,
+    stride: [usize; 3],
     edge: Vec3,
-    /// Per cell, the start of its run in `bodies` (one more entry than cells).
+    inverse: Vec3,
+    /// Per padded cell, the start of its run in `bodies` (one more entry than cells).
     start: Vec<u32>,
     bodies: Vec<u32>,
+    /// One bit per padded cell: whether any core can reach into it.
+    occupied: Vec<u64>,
+    /// (cell, body) pairs of the marking, and per cell the last body marked in it.
     marks: Vec<(u32, u32)>,
+    last: Vec<u32>,
+    /// The box lengths, the Lees–Edwards offset and each core's body and unwrapped ends at
+    /// the last marking.
+    marked_box: Vec3,
+    marked_offset: f64,
+    marked_ends: Vec<(u32, [Vec3; 2])>,
 }
 
 impl CoreGrid {
@@ -170,7 +199,9 @@ impl CoreGrid {
         if placed.is_empty() {
             return (reaction, CoreTally::default());
         }
-        self.mark(bx, &placed);
+        if self.stale(bx, &placed) {
+            self.mark(bx, &placed);
+        }
         let grid = &*self;
         let by_body: Vec<usize> = {
             let mut v = vec![usize::MAX; bodies.len()];
@@ -180,21 +211,32 @@ impl CoreGrid {
             v
         };
         let (placed, by_body) = (&placed, &by_body);
-        let hits: Vec<Hit> = pos
-            .par_iter()
+        let chunks: Vec<Vec<Hit>> = pos
+            .par_chunks(CHUNK)
             .enumerate()
-            .with_min_len(4096)
-            .flat_map_iter(|(i, r)| {
-                let r: Vec3 = std::array::from_fn(|k| r[k] + origin[k]);
-                let cell = grid.cell_of(bx, r);
-                let range = grid.start[cell] as usize..grid.start[cell + 1] as usize;
-                let me = body[i];
-                grid.bodies[range].iter().filter(move |&&b| b != me).filter_map(move |&b| {
-                    let c = &placed[by_body[b as usize]];
-                    hit(bx, c, i, r)
-                })
+            .map(|(c, chunk)| {
+                let mut found = Vec::new();
+                for (j, r) in chunk.iter().enumerate() {
+                    let i = c * CHUNK + j;
+                    let r: Vec3 = std::array::from_fn(|k| r[k] + origin[k]);
+                    let cell = grid.cell_of(bx, r);
+                    // Most cells reach no core: one bit each, a table that stays in cache.
+                    if grid.occupied[cell / 64] & (1 << (cell % 64)) == 0 {
+                        continue;
+                    }
+                    let (from, to) = (grid.start[cell] as usize, grid.start[cell + 1] as usize);
+                    for &b in &grid.bodies[from..to] {
+                        if b != body[i]
+                            && let Some(h) = hit(bx, &placed[by_body[b as usize]], i, r)
+                        {
+                            found.push(h);
+                        }
+                    }
+                }
+                found
             })
             .collect();
+        let hits: Vec<Hit> = chunks.into_iter().flatten().collect();
         let mut tally = CoreTally { inside: hits.len(), ..CoreTally::default() };
         for h in &hits {
             let (f, t) = reaction.split_at_mut(6 * h.body as usize).1.split_at_mut(3);
@@ -210,66 +252,156 @@ impl CoreGrid {
         (reaction, tally)
     }
 
-    /// The cell of a point (wrapped into the box first).
+    /// The padded cell of a point: directly when it lies within one cell of the box (as
+    /// every particle between rebuilds does), else after wrapping it into the box.
     #[inline]
     fn cell_of(&self, bx: &PeriodicBox, r: Vec3) -> usize {
-        let w = bx.wrapped(r);
-        let c: [usize; 3] = std::array::from_fn(|k| ((w[k] / self.edge[k]) as usize).min(self.n[k] - 1));
-        (c[2] * self.n[1] + c[1]) * self.n[0] + c[0]
+        // (r + e)/e ≥ 0 inside the padding, where truncation is the floor.
+        let c: [f64; 3] = std::array::from_fn(|k| (r[k] + self.edge[k]) * self.inverse[k]);
+        // Non-short-circuit: six compares without branches.
+        let inside = (c[0] >= 0.0)
+            & (c[0] < self.padded[0])
+            & (c[1] >= 0.0)
+            & (c[1] < self.padded[1])
+            & (c[2] >= 0.0)
+            & (c[2] < self.padded[2]);
+        let c: [usize; 3] = if inside {
+            // SAFETY: each value was just checked to lie in [0, n + 2), where truncation to an
+            // integer is exact and in range (Rust's checked cast costs several instructions
+            // more, on every particle every step).
+            c.map(|x| unsafe { x.to_int_unchecked::<u32>() } as usize)
+        } else {
+            let w = bx.wrapped(r);
+            std::array::from_fn(|k| ((w[k] * self.inverse[k]) as usize).min(self.n[k] - 1) + 1)
+        };
+        (c[2] * self.stride[1] + c[1]) * self.stride[0] + c[0]
     }
 
-    /// Lists, per cell, the cores whose capsule can reach into it: the cells of each capsule's
-    /// bounding box whose centre lies within the radius plus half the cell's diagonal of the
-    /// axis, with the Lees–Edwards shift of rows in other z periods.
+    /// Whether the grid must be marked again: another box or set of cores, or a core end (or
+    /// the Lees–Edwards offset) moved more than [`MARGIN`] since the last marking. Any point of
+    /// an axis moves at most as far as the farther of its ends.
+    fn stale(&self, bx: &PeriodicBox, placed: &[Placed]) -> bool {
+        if self.marked_box != bx.lengths() || self.marked_ends.len() != placed.len() {
+            return true;
+        }
+        let lx = bx.lengths()[0];
+        let d = bx.shear_offset() - self.marked_offset;
+        let slide = (d - lx * (d / lx).round()).abs();
+        placed.iter().zip(&self.marked_ends).any(|(c, (body, ends))| {
+            let moved = c.ends.iter().zip(ends).map(|(a, b)| dot(sub(*a, *b), sub(*a, *b)).sqrt()).fold(0.0, f64::max);
+            c.body != *body || moved + slide > MARGIN
+        })
+    }
+
+    /// Lists, per padded cell, the cores whose capsule can reach into it: the cells of each
+    /// capsule's bounding box whose centre lies within the radius plus half the cell's
+    /// diagonal of the axis, at every image inside the padded grid (rows in another z period
+    /// shifted along x by the Lees–Edwards offset).
     fn mark(&mut self, bx: &PeriodicBox, placed: &[Placed]) {
         let l = bx.lengths();
         self.n = std::array::from_fn(|k| ((l[k] / CELL).floor() as usize).max(1));
         self.edge = std::array::from_fn(|k| l[k] / self.n[k] as f64);
-        let [nx, ny, nz] = self.n;
+        self.inverse = self.edge.map(|e| 1.0 / e);
+        self.padded = self.n.map(|n| (n + 2) as f64);
+        self.stride = self.n.map(|n| n + 2);
+        let n = self.n.map(|x| x as i64);
         let e = self.edge;
-        let reach_pad = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+        let reach_pad = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt() + MARGIN;
         let offset = bx.shear_offset();
+        self.marked_box = l;
+        self.marked_offset = offset;
+        self.marked_ends = placed.iter().map(|c| (c.body, c.ends)).collect();
+        // The images j + p·n of the unwrapped cell index j that fall in the padded range
+        // [−1, n], with their period p.
+        let images = |j: i64, n: i64| {
+            let base = j.rem_euclid(n);
+            let p = j.div_euclid(n);
+            [(base, p), (base - n, p + 1), (base + n, p - 1)].into_iter().filter(move |&(b, _)| (-1..=n).contains(&b))
+        };
         self.marks.clear();
+        let cells = (self.n[0] + 2) * (self.n[1] + 2) * (self.n[2] + 2);
+        self.last.clear();
+        self.last.resize(cells, u32::MAX);
         for c in placed {
             let end = add(c.start, c.axis);
             let reach = c.core.radius + reach_pad;
-            let lo: Vec3 = std::array::from_fn(|k| c.start[k].min(end[k]) - c.core.radius);
-            let hi: Vec3 = std::array::from_fn(|k| c.start[k].max(end[k]) + c.core.radius);
+            let lo: Vec3 = std::array::from_fn(|k| c.start[k].min(end[k]) - reach);
+            let hi: Vec3 = std::array::from_fn(|k| c.start[k].max(end[k]) + reach);
             let cells = |k: usize, lo: f64, hi: f64| (lo / e[k]).floor() as i64..=(hi / e[k]).floor() as i64;
             for iz in cells(2, lo[2], hi[2]) {
-                // A row in the z period p holds the images of points shifted by p times the
-                // offset along x.
-                let period = iz.div_euclid(nz as i64);
-                let shift = period as f64 * offset;
                 let zc = (iz as f64 + 0.5) * e[2];
-                for iy in cells(1, lo[1], hi[1]) {
-                    let yc = (iy as f64 + 0.5) * e[1];
-                    for ix in cells(0, lo[0] - shift, hi[0] - shift) {
-                        let centre = [(ix as f64 + 0.5) * e[0] + shift, yc, zc];
-                        let d = sub(centre, c.start);
-                        if segment_distance2(d, c.axis, c.axis2) > reach * reach {
+                for (jz, pz) in images(iz, n[2]) {
+                    // A row whose image is `pz` periods down holds the points shifted by pz
+                    // times the offset along x: its cell jx covers unwrapped x from
+                    // jx·e + pz·offset, in the body's frame of unwrapped coordinates.
+                    let shift = pz as f64 * offset;
+                    for iy in cells(1, lo[1], hi[1]) {
+                        let yc = (iy as f64 + 0.5) * e[1];
+                        // The row's line along x comes nearest the axis where its (y, z)
+                        // projection does: a row farther than the reach holds no cell.
+                        let (dy, dz) = (yc - c.start[1], zc - c.start[2]);
+                        let (ay, az) = (c.axis[1], c.axis[2]);
+                        let a2 = ay * ay + az * az;
+                        let t = if a2 > 0.0 { ((dy * ay + dz * az) / a2).clamp(0.0, 1.0) } else { 0.0 };
+                        if (dy - t * ay).powi(2) + (dz - t * az).powi(2) > reach * reach {
                             continue;
                         }
-                        let w = [ix.rem_euclid(nx as i64), iy.rem_euclid(ny as i64), iz.rem_euclid(nz as i64)];
-                        let cell = (w[2] as usize * ny + w[1] as usize) * nx + w[0] as usize;
-                        self.marks.push((cell as u32, c.body));
+                        let ys = images(iy, n[1]);
+                        // The cells within reach along the row are one run around the cell of
+                        // that nearest point (the distance to a segment is convex).
+                        let within = |ix: i64| {
+                            let centre = [(ix as f64 + 0.5) * e[0] + shift, yc, zc];
+                            segment_distance2(sub(centre, c.start), c.axis, c.axis2) <= reach * reach
+                        };
+                        let nearest = (((c.start[0] + t * c.axis[0] - shift) / e[0]).floor()) as i64;
+                        let (mut first, mut last) = (nearest, nearest);
+                        while within(first - 1) {
+                            first -= 1;
+                        }
+                        while within(last + 1) {
+                            last += 1;
+                        }
+                        // The nearest cell's centre may itself lie just beyond the reach.
+                        for ix in first..=last {
+                            if !within(ix) {
+                                continue;
+                            }
+                            for (jy, _) in ys.clone() {
+                                for (jx, _) in images(ix, n[0]) {
+                                    let cell = (((jz + 1) * (n[1] + 2) + jy + 1) * (n[0] + 2) + jx + 1) as usize;
+                                    // A capsule nearly as long as the box could reach a padded
+                                    // cell from two unwrapped ones: list it once.
+                                    if self.last[cell] != c.body {
+                                        self.last[cell] = c.body;
+                                        self.marks.push((cell as u32, c.body));
+                                    }
+                                }
+                            }
+                        }
                     }
                 }
             }
         }
-        self.marks.sort_unstable();
-        self.marks.dedup();
-        let cells = nx * ny * nz;
+        // A counting sort by cell, stable: each cell's cores in body order.
         self.start.clear();
         self.start.resize(cells + 1, 0);
+        self.occupied.clear();
+        self.occupied.resize(cells.div_ceil(64), 0);
         for &(cell, _) in &self.marks {
             self.start[cell as usize + 1] += 1;
+            self.occupied[cell as usize / 64] |= 1 << (cell % 64);
         }
         for k in 0..cells {
             self.start[k + 1] += self.start[k];
         }
         self.bodies.clear();
-        self.bodies.extend(self.marks.iter().map(|&(_, b)| b));
+        self.bodies.resize(self.marks.len(), u32::MAX);
+        let mut fill = self.start.clone();
+        for &(cell, body) in &self.marks {
+            let at = &mut fill[cell as usize];
+            self.bodies[*at as usize] = body;
+            *at += 1;
+        }
     }
 }
 
@@ -281,6 +413,7 @@ fn place<'a>(bx: &PeriodicBox, k: usize, b: &'a RigidBody) -> Option<Placed<'a>>
     let axis = sub(e, a);
     Some(Placed {
         body: k as u32,
+        ends: [start_unwrapped, add(b.com, e)],
         start: bx.wrapped(start_unwrapped),
         axis,
         axis2: dot(axis, axis),
@@ -423,6 +556,27 @@ mod tests {
         let (f, _, tally) = evaluate(&bx, &b, [5.0 - 3.3, 5.0, 0.3]);
         assert_eq!(tally.inside, 1);
         assert!((f[2] - 40.0).abs() < 1e-9, "{f:?}");
+    }
+
+    #[test]
+    fn a_core_that_moved_since_the_grid_was_marked_is_still_found() {
+        // One grid kept across evaluations, as a simulation keeps it: the rod moves a little
+        // (within the marking's margin: the grid is reused) and far (it is marked again), and a
+        // particle just inside its new surface, outside the old one, is pushed each time.
+        let bx = PeriodicBox::cubic(10.0, 2.0).unwrap();
+        let mut b = rod();
+        let mut grid = CoreGrid::default();
+        let mut push = |b: &RigidBody, r: Vec3| {
+            let mut force = vec![[0.0; 3]];
+            grid.compute(&bx, std::slice::from_ref(b), &[r], [0.0; 3], &[NO_BODY], &mut force).1.inside
+        };
+        assert_eq!(push(&b, [5.0, 7.0, 5.0]), 0);
+        for shift in [0.08, 1.3, 0.05] {
+            b.com[1] += shift;
+            let surface = b.com[1] + 1.0;
+            assert_eq!(push(&b, [5.0, surface - 0.02, 5.0]), 1, "after a move of {shift}");
+            assert_eq!(push(&b, [5.0, surface + 0.02, 5.0]), 0);
+        }
     }
 
     #[test]

@@ -129,6 +129,7 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     };
 
     // What is inside the bacteria, frame by frame, and the solvent around them.
+    let mut surface_figure = false;
     if gsd_path.exists() && config.bacteria.count > 0 {
         let b = &config.bacteria;
         let contents = trajectory::bacteria_contents(&gsd_path, b.radius, b.length)?;
@@ -137,7 +138,21 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
             csv.push(&[c.step.to_string(), (c.step as f64 * config.run.dt).to_string(), c.inside.to_string()]);
         }
         write_atomic(&out.join("bacteria.csv"), &csv.to_csv())?;
-        write_atomic(&out.join("surface_density.csv"), &surface_density_csv(&contents, &config))?;
+        let profile = surface_density(&contents, &config);
+        let mut csv = Table::new("surface_density.csv", ["s", "density", "stderr"].map(String::from).to_vec());
+        for (s, rho, err) in &profile {
+            csv.push(&[s.to_string(), rho.to_string(), err.to_string()]);
+        }
+        write_atomic(&out.join("surface_density.csv"), &csv.to_csv())?;
+        let line = Series { name: "solvent".into(), points: profile.iter().map(|&(s, rho, _)| (s, rho)).collect() };
+        plot::lines(
+            &out.join("surface_density"),
+            "Solvent around the bacteria",
+            "distance from the shell's surface s = d − R (rc)",
+            "number density (per rc³)",
+            &[line],
+        )?;
+        surface_figure = true;
         let most = contents.iter().map(|c| c.inside).max().unwrap_or(0);
         let last = contents.last().map_or(0, |c| c.inside);
         notes.push(format!(
@@ -171,6 +186,12 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     } else {
         notes.push("no crosslink broke: no survival plot".into());
     }
+    if surface_figure {
+        figures.push(Figure {
+            caption: "Solvent density against the distance from a bacterium's surface, mean over the frames".into(),
+            png: "surface_density.png".into(),
+        });
+    }
 
     let report = RunReport {
         run: dir.display().to_string(),
@@ -188,16 +209,17 @@ pub fn run_dir(dir: &Path, out: &Path) -> Result<PathBuf> {
     Ok(md)
 }
 
-/// `surface_density.csv`: the solvent's number density against the signed distance s = d − R
-/// from a bacterium's surface (bin centres, rc), the mean over the frames of each frame's count
-/// in the bin over the bin's volume around all the bacteria (π (e₁² − e₀²) Lc + 4/3 π (e₁³ − e₀³)
-/// each, e the distance from the axis), and its standard error over the frames.
-fn surface_density_csv(contents: &[trajectory::BacteriaContents], config: &Config) -> String {
+/// The solvent's number density against the signed distance s = d − R from a bacterium's
+/// surface, as (bin centre s (rc), density, standard error): the mean over the frames of each
+/// frame's count in the bin over the bin's volume around all the bacteria
+/// (π (e₁² − e₀²) Lc + 4/3 π (e₁³ − e₀³) each, e the distance from the axis), with its error
+/// over the frames.
+fn surface_density(contents: &[trajectory::BacteriaContents], config: &Config) -> Vec<(f64, f64, f64)> {
     use std::f64::consts::PI;
     let b = &config.bacteria;
     let width = trajectory::SURFACE_PROFILE_BIN;
     let bins = contents.first().map_or(0, |c| c.solvent_by_distance.len());
-    let mut csv = Table::new("surface_density.csv", ["s", "density", "stderr"].map(String::from).to_vec());
+    let mut out = Vec::with_capacity(bins);
     for k in 0..bins {
         let (e0, e1) = (k as f64 * width, (k + 1) as f64 * width);
         let volume =
@@ -206,7 +228,7 @@ fn surface_density_csv(contents: &[trajectory::BacteriaContents], config: &Confi
         let n = rho.len() as f64;
         let mean = rho.iter().sum::<f64>() / n;
         let var = if n > 1.0 { rho.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-        csv.push(&[(0.5 * (e0 + e1) - b.radius).to_string(), mean.to_string(), (var / n).sqrt().to_string()]);
+        out.push((0.5 * (e0 + e1) - b.radius, mean, (var / n).sqrt()));
     }
-    csv.to_csv()
+    out
 }
