@@ -154,7 +154,7 @@ const CHUNK: usize = 1024;
 /// A grid over the box, one cell wider on every side (the padding holds the images of the
 /// cells across each face, so a particle slightly outside the box needs no wrapping), that
 /// lists per cell the cores that can reach into it: scratch kept between steps by whoever
-/// evaluates the cores, marked again when the cores have moved farther than [`MARGIN`].
+/// evaluates the cores, marked again when the cores have moved farther than a margin (0.1 rc).
 #[derive(Clone, Debug, Default)]
 pub struct CoreGrid {
     /// Cells along each axis inside the box (the padded grid has two more).
