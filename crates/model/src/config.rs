@@ -1137,6 +1137,10 @@ mod tests {
             ("[run]\ndt = 0.0\n", "run.dt"),
             ("[run]\nbond_substeps = 0\n", "run.bond_substeps"),
             ("[crosslinks]\nk = 300.0\n[run]\nbond_substeps = 1\n", "at least 3 at dt = 0.04"),
+            // The core's wall at the long step: F_max/w = 400 gives ω·dt = 0.8 > 0.63.
+            ("[bacteria]\ncore_strength = 200.0\n", "bacteria.core_strength`: 200; allowed: at most 124.0"),
+            ("[bacteria]\ncore_range = 2.5\n", "bacteria.core_range"),
+            ("[bacteria]\ncore = \"solid\"\n", "core"),
             (
                 "[polymers]\nbond_k = 2000.0\n[run]\nintegrator = \"velocity-verlet\"\ndt = 0.01\nbond_substeps = 1\nskin = 0.3\n",
                 "K_p = 2000",
