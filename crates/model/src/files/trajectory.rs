@@ -26,27 +26,14 @@ pub fn last_frame_network(path: &Path) -> Result<(u64, Network)> {
         bail!("{} holds no frame", path.display());
     }
     let f = frames - 1;
+    let Particles { step, l, typeid, body, pos, image, .. } = particles(&gsd, path, f)?;
     let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
-    let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
-    let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
-    if bx.len() < 3 {
-        bail!(
-            "{}: frame {f} has a configuration/box of {} values, not Lx, Ly, Lz and the tilts",
-            path.display(),
-            bx.len()
-        );
-    }
-    let l: [f64; 3] = std::array::from_fn(|k| bx[k] as f64);
     let types = gsd.read_strings(f, "particles/types")?.with_context(|| need("particles/types"))?;
-    let typeid = gsd.read_u32(f, "particles/typeid")?.with_context(|| need("particles/typeid"))?;
-    let body = gsd.read_i32(f, "particles/body")?.with_context(|| need("particles/body"))?;
-    let pos = gsd.read_f32(f, "particles/position")?.with_context(|| need("particles/position"))?;
-    let image = gsd.read_i32(f, "particles/image")?.with_context(|| need("particles/image"))?;
     let bond_types = gsd.read_strings(f, "bonds/types")?.with_context(|| need("bonds/types"))?;
     let bond_typeid = gsd.read_u32(f, "bonds/typeid")?.with_context(|| need("bonds/typeid"))?;
     let group = gsd.read_u32(f, "bonds/group")?.with_context(|| need("bonds/group"))?;
     let n = typeid.len();
-    if body.len() != n || pos.len() != 3 * n || image.len() != 3 * n || group.len() != 2 * bond_typeid.len() {
+    if group.len() != 2 * bond_typeid.len() {
         bail!("{}: frame {f} has chunks of inconsistent lengths", path.display());
     }
     // The frame holds the system's types in the builder's index order.
@@ -139,6 +126,49 @@ pub fn last_frame_network(path: &Path) -> Result<(u64, Network)> {
     Ok((step, Network { nodes, edges, box_lengths: l }))
 }
 
+/// What both readers take of a frame: its step, box (edges and xz tilt) and per-particle chunks,
+/// checked to be there and of consistent lengths.
+struct Particles {
+    step: u64,
+    l: [f64; 3],
+    tilt_xz: f64,
+    typeid: Vec<u32>,
+    body: Vec<i32>,
+    pos: Vec<f32>,
+    image: Vec<i32>,
+}
+
+/// Reads frame `f` of `gsd` (the file `path`, for errors) as [`Particles`].
+fn particles(gsd: &GsdReader, path: &Path, f: u64) -> Result<Particles> {
+    let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
+    let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
+    let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
+    if bx.len() < 3 {
+        bail!(
+            "{}: frame {f} has a configuration/box of {} values, not Lx, Ly, Lz and the tilts",
+            path.display(),
+            bx.len()
+        );
+    }
+    let typeid = gsd.read_u32(f, "particles/typeid")?.with_context(|| need("particles/typeid"))?;
+    let body = gsd.read_i32(f, "particles/body")?.with_context(|| need("particles/body"))?;
+    let pos = gsd.read_f32(f, "particles/position")?.with_context(|| need("particles/position"))?;
+    let image = gsd.read_i32(f, "particles/image")?.with_context(|| need("particles/image"))?;
+    let n = typeid.len();
+    if body.len() != n || pos.len() != 3 * n || image.len() != 3 * n {
+        bail!("{}: frame {f} has chunks of inconsistent lengths", path.display());
+    }
+    Ok(Particles {
+        step,
+        l: std::array::from_fn(|k| bx[k] as f64),
+        tilt_xz: bx.get(4).map_or(0.0, |&t| t as f64),
+        typeid,
+        body,
+        pos,
+        image,
+    })
+}
+
 /// Bins of [`BacteriaContents::solvent_by_distance`]: the signed distance s = d − R of a solvent
 /// bead from a bacterium's surface (d its distance from the axis segment), from −R to
 /// [`SURFACE_PROFILE_REACH`] in steps of this (rc).
@@ -169,29 +199,12 @@ pub fn bacteria_contents(path: &Path, radius: f64, length: f64) -> Result<Vec<Ba
     let half = 0.5 * length;
     let mut out = Vec::new();
     for f in 0..gsd.frames() {
-        let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
-        let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
-        let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
-        if bx.len() < 6 {
-            bail!(
-                "{}: frame {f} has a configuration/box of {} values, not Lx, Ly, Lz and the tilts",
-                path.display(),
-                bx.len()
-            );
-        }
-        let l: [f64; 3] = std::array::from_fn(|k| bx[k] as f64);
+        let Particles { step, l, tilt_xz, typeid, body, pos, image } = particles(&gsd, path, f)?;
+        let n = typeid.len();
         let mut pbox =
             biofilm_engine::PeriodicBox::new(l, 0.0).with_context(|| format!("{}: frame {f}", path.display()))?;
         // GSD's xz tilt is the Lees–Edwards offset over Lz: the strain.
-        pbox.set_shear(bx[4] as f64, 0.0);
-        let typeid = gsd.read_u32(f, "particles/typeid")?.with_context(|| need("particles/typeid"))?;
-        let body = gsd.read_i32(f, "particles/body")?.with_context(|| need("particles/body"))?;
-        let pos = gsd.read_f32(f, "particles/position")?.with_context(|| need("particles/position"))?;
-        let image = gsd.read_i32(f, "particles/image")?.with_context(|| need("particles/image"))?;
-        let n = typeid.len();
-        if body.len() != n || pos.len() != 3 * n || image.len() != 3 * n {
-            bail!("{}: frame {f} has chunks of inconsistent lengths", path.display());
-        }
+        pbox.set_shear(tilt_xz, 0.0);
         let wrapped = |i: usize| -> [f64; 3] { std::array::from_fn(|k| pos[3 * i + k] as f64) };
         let mut members: Vec<Vec<[f64; 3]>> = Vec::new();
         for i in (0..n).filter(|&i| body[i] >= 0) {
