@@ -23,7 +23,7 @@
 
 use crate::error::EngineError;
 use crate::pbc::PeriodicBox;
-use crate::rigid::RigidBody;
+use crate::rigid::{RigidBody, cross};
 use crate::tensor::Sym3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -470,10 +470,6 @@ fn sub(a: Vec3, b: Vec3) -> Vec3 {
 
 fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 #[cfg(test)]

@@ -16,7 +16,8 @@ type Quat = [f64; 4];
 type Vec3 = [f64; 3];
 type Mat3 = [[f64; 3]; 3];
 
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
+/// The cross product a × b.
+pub(crate) fn cross(a: Vec3, b: Vec3) -> Vec3 {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 

@@ -111,7 +111,7 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// Distance from point `d` (relative to the segment's centre) to a segment of half length `h`
 /// along unit `u`.
-fn point_segment(d: [f64; 3], u: [f64; 3], h: f64) -> f64 {
+pub(crate) fn point_segment(d: [f64; 3], u: [f64; 3], h: f64) -> f64 {
     let t = dot(d, u).clamp(-h, h);
     let e = [d[0] - t * u[0], d[1] - t * u[1], d[2] - t * u[2]];
     dot(e, e).sqrt()

@@ -54,11 +54,7 @@ def chi2_sf(x, dof):
 
 def main():
     args = sys.argv[1:]
-    exe = "biofilm"
-    if "--exe" in args:
-        k = args.index("--exe")
-        exe = args[k + 1]
-        del args[k:k + 2]
+    exe = studyio.take_option(args, "--exe", "biofilm")
     if len(args) != 1:
         sys.exit(__doc__)
     sweep = args[0]

@@ -89,11 +89,7 @@ def forced(p):
 
 def main():
     args = sys.argv[1:]
-    exe = "biofilm"
-    if "--exe" in args:
-        i = args.index("--exe")
-        exe = args[i + 1]
-        del args[i : i + 2]
+    exe = studyio.take_option(args, "--exe", "biofilm")
     also = []
     while "--ssa-also" in args:
         i = args.index("--ssa-also")

@@ -7,6 +7,16 @@ directory not yet run, a run without its summary.json, a mistyped path) is repor
 import sys
 
 
+def take_option(args, name, default):
+    """Removes `name VALUE` from the argument list `args` and returns VALUE (`default` without it)."""
+    if name not in args:
+        return default
+    i = args.index(name)
+    value = args[i + 1]
+    del args[i:i + 2]
+    return value
+
+
 def run(main, *args):
     """Calls main(*args); turns a missing file into one line on stderr and exit status 2."""
     try:

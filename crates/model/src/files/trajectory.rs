@@ -4,7 +4,7 @@
 //! [`crate::builder`].
 
 use crate::builder::bond_types as bond_kind;
-use crate::builder::types;
+use crate::builder::{point_segment, types};
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::network::{Edge, Network, NodeKind};
 use biofilm_engine::gsd::GsdReader;
@@ -169,6 +169,10 @@ fn particles(gsd: &GsdReader, path: &Path, f: u64) -> Result<Particles> {
     })
 }
 
+/// How deep below a shell's surface a bead counts as inside the bacterium (rc): half the shell's
+/// bead spacing, deeper than a bead of the fluid pressed into a gap between shell beads.
+pub const INSIDE_DEPTH: f64 = 0.5;
+
 /// Bins of [`BacteriaContents::solvent_by_distance`]: the signed distance s = d − R of a solvent
 /// bead from a bacterium's surface (d its distance from the axis segment), from −R to
 /// [`SURFACE_PROFILE_REACH`] in steps of this (rc).
@@ -182,8 +186,8 @@ pub const SURFACE_PROFILE_REACH: f64 = 3.0;
 pub struct BacteriaContents {
     /// The frame's step.
     pub step: u64,
-    /// Solvent and polymer beads deeper than half a bead spacing (0.5 rc) below the surface of
-    /// some bacterium: beads that have entered it.
+    /// Solvent and polymer beads deeper than [`INSIDE_DEPTH`] below the surface of some
+    /// bacterium: beads that have entered it.
     pub inside: usize,
     /// Solvent beads per bin of their signed distance s = d − R from each bacterium's surface
     /// (a bead near two bacteria counts for each), bins of [`SURFACE_PROFILE_BIN`] from s = −R.
@@ -233,9 +237,8 @@ pub fn bacteria_contents(path: &Path, radius: f64, length: f64) -> Result<Vec<Ba
             let mut entered = false;
             for (com, u) in &axes {
                 let d = pbox.minimum_image(std::array::from_fn(|k| r[k] - com[k]));
-                let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-half, half);
-                let e = (0..3).map(|k| (d[k] - t * u[k]).powi(2)).sum::<f64>().sqrt();
-                entered |= e <= radius - 0.5;
+                let e = point_segment(d, *u, half);
+                entered |= e <= radius - INSIDE_DEPTH;
                 if kind == u32::from(types::SOLVENT) {
                     let bin = ((e / SURFACE_PROFILE_BIN).floor()) as usize;
                     if let Some(c) = contents.solvent_by_distance.get_mut(bin) {

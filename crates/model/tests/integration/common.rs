@@ -4,6 +4,7 @@ use biofilm_engine::rigid::rotation_matrix;
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder::{Role, bond_types, types};
 use biofilm_model::config::Config;
+use biofilm_model::files::trajectory::INSIDE_DEPTH;
 use std::path::PathBuf;
 
 /// A small biofilm that builds and runs in seconds: two bacteria (radius 1.5, cylinder 2, 150
@@ -124,7 +125,7 @@ fn axes(bio: &Biofilm) -> Vec<([f64; 3], [f64; 3])> {
         .collect()
 }
 
-/// The solvent and polymer beads inside a bacterium (deeper than half a bead spacing below the
+/// The solvent and polymer beads inside a bacterium (deeper than [`INSIDE_DEPTH`] below the
 /// shell surface): (tag, type, distance from the axis) each; and the number of beads checked.
 pub fn beads_inside_the_bacteria(bio: &Biofilm) -> (Vec<(u32, u16, f64)>, usize) {
     let b = &bio.config.bacteria;
@@ -140,7 +141,7 @@ pub fn beads_inside_the_bacteria(bio: &Biofilm) -> (Vec<(u32, u16, f64)>, usize)
             let d = sys.bx.minimum_image(std::array::from_fn(|k| p.pos[i][k] - com[k]));
             let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-h, h);
             let e: f64 = (0..3).map(|k| (d[k] - t * u[k]).powi(2)).sum::<f64>().sqrt();
-            if e <= rad - 0.5 {
+            if e <= rad - INSIDE_DEPTH {
                 inside.push((p.tag[i], p.kind[i], e));
             }
             checked += 1;
