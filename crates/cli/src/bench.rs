@@ -12,6 +12,7 @@ use biofilm_engine::cpu::Kernels;
 use biofilm_engine::domain::{Comm, Decomposed, RankGrid, ThreadComm};
 use biofilm_engine::setup::FluidSpec;
 use biofilm_engine::simulation::Shear;
+use biofilm_engine::timing::PhaseTimes;
 use biofilm_engine::{DpdForce, Integrator, Settings, Simulation, System, Thermo};
 use biofilm_model::biofilm::Biofilm;
 use biofilm_model::builder;
@@ -164,7 +165,40 @@ struct BenchResult {
     /// when decomposed).
     #[serde(skip_serializing_if = "Option::is_none")]
     kernels: Option<Kernels>,
+    /// Milliseconds per timed step in each phase of the engine's step (one process only; the
+    /// crosslink updates are outside them, see `kinetics_fraction`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    phase_ms_per_step: Option<PhaseMs>,
     version: &'static str,
+}
+
+/// [`PhaseTimes`] per step, in milliseconds.
+#[derive(Serialize)]
+struct PhaseMs {
+    pair: f64,
+    sweep: f64,
+    neighbour: f64,
+    bonds: f64,
+    rigid: f64,
+    core: f64,
+    integrate: f64,
+    total: f64,
+}
+
+impl PhaseMs {
+    fn of(t: &PhaseTimes) -> Self {
+        let per = |x: f64| 1e3 * x / t.steps.max(1) as f64;
+        Self {
+            pair: per(t.pair),
+            sweep: per(t.sweep),
+            neighbour: per(t.neighbour),
+            bonds: per(t.bonds),
+            rigid: per(t.rigid),
+            core: per(t.core),
+            integrate: per(t.integrate),
+            total: per(t.total()),
+        }
+    }
 }
 
 impl BenchResult {
@@ -197,6 +231,7 @@ impl BenchResult {
             peak_rss_bytes_per_bead: None,
             kinetics_fraction: None,
             kernels: None,
+            phase_ms_per_step: None,
             version: env!("CARGO_PKG_VERSION"),
         }
     }
@@ -317,6 +352,7 @@ impl Blocks {
 fn time_engine(args: &BenchArgs) -> Result<()> {
     let mut sim = build(args).context("building the workload")?;
     sim.run(args.warmup)?;
+    sim.reset_phase_times();
     let rebuilds0 = sim.neighbour_list().rebuilds();
     let mut tally = Tally::default();
     let every = args.sample_every.max(1);
@@ -427,6 +463,9 @@ fn time_biofilm(args: &BenchArgs, decomposition: Decomposition) -> Result<()> {
         |t: &mut Tally, s: &RunState| t.add(&s.bio.sim.thermo()),
     ));
     run.run(args.warmup, &mut StepBudget::unlimited())?;
+    if let Dynamics::One(sim) = &mut run.state.bio.sim {
+        sim.reset_phase_times();
+    }
     let (rebuilds0, kinetics0) = (rebuilds(&run.state.bio.sim), run.state.kinetics_wall_s);
     let start = Instant::now();
     run.run(args.warmup + args.steps, &mut StepBudget::unlimited())?;
@@ -457,6 +496,7 @@ fn report(args: &BenchArgs, sim: &Simulation, tally: &Tally, t: Timing) -> Resul
         kinetics_fraction: t.kinetics.map(|k| k / t.wall),
         median_block_atom_steps_per_s: t.median_block,
         kernels: Some(sim.kernels().clone()),
+        phase_ms_per_step: Some(PhaseMs::of(&sim.phase_times())),
         ..BenchResult::common(args, n, t.wall, rebuilds, tally)
     };
     println!("{}", serde_json::to_string_pretty(&result)?);

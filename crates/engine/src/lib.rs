@@ -28,6 +28,7 @@ pub mod snapshot;
 pub mod system;
 pub mod tensor;
 pub mod thermo;
+pub mod timing;
 mod warm;
 
 pub use body_core::Core;

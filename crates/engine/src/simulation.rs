@@ -35,6 +35,7 @@ use crate::snapshot::SimulationState;
 use crate::system::System;
 use crate::tensor::Sym3;
 use crate::thermo::{Energies, Thermo, Virials};
+use crate::timing::{Phase, PhaseClock, PhaseTimes};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -232,6 +233,8 @@ pub struct Simulation {
     kernels: Kernels,
     /// Scratch of the bodies' excluded-volume cores.
     cores: CoreGrid,
+    /// Wall time per phase of the steps so far.
+    clock: PhaseClock,
 }
 
 /// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
@@ -406,6 +409,7 @@ impl Simulation {
             strain_at_build: strain,
             kernels: Kernels::detected(),
             cores: CoreGrid::default(),
+            clock: PhaseClock::default(),
         })
     }
 
@@ -445,6 +449,16 @@ impl Simulation {
             })
             .collect();
         self.kernels.keep_fastest(pair_s, neighbour_s);
+    }
+
+    /// Wall time per phase of the steps since the start or [`Self::reset_phase_times`].
+    pub fn phase_times(&self) -> PhaseTimes {
+        self.clock.times()
+    }
+
+    /// Forgets the phase times so far (after a warm-up).
+    pub fn reset_phase_times(&mut self) {
+        self.clock.reset();
     }
 
     /// The SIMD paths this simulation runs on and how they were chosen.
@@ -593,6 +607,7 @@ impl Simulation {
     }
 
     fn advance_inner(&mut self, measure: bool) -> Result<(), EngineError> {
+        self.clock.begin();
         let dt = self.settings.dt;
         let h = 0.5 * dt;
         // A bead that moves farther than the list's range in one step has left every shell the
@@ -603,6 +618,7 @@ impl Simulation {
         // 0. The thermostat sweep (Shardlow), at the positions and velocities of step n.
         let midpoint = self.settings.integrator == Integrator::ShardlowMidpoint;
         let swept = if midpoint { None } else { self.sweep_velocities(measure, true) };
+        self.clock.cut(Phase::Sweep);
         let sys = &mut self.system;
         let inv_mass: Vec<f64> = sys.types.iter().map(|t| 1.0 / t.mass).collect();
         // 1. Half kick and drift of free particles (with bond substeps, the half kick by the
@@ -635,6 +651,7 @@ impl Simulation {
         if let Some(i) = bad {
             return Err(self.blow_up(i));
         }
+        self.clock.cut(Phase::Integrate);
         // The bonded particles and the bodies with bond substeps: all of them, or with the
         // midpoint sweep the first half.
         let halves = if midpoint { 2 } else { 1 };
@@ -649,6 +666,7 @@ impl Simulation {
         } else {
             top
         };
+        self.clock.cut(Phase::Bonds);
         let (top, swept) = if midpoint {
             // The sweep at the half-step positions and strain (the list rebuilt first if they
             // have moved past the skin), then the second half of the motion.
@@ -661,14 +679,18 @@ impl Simulation {
             if !same_count || top.exceeds(self.settings.skin - slack) {
                 self.rebuild();
             }
+            self.clock.cut(Phase::Neighbour);
             let swept = self.sweep_velocities(measure, false);
+            self.clock.cut(Phase::Sweep);
             // The strain since the build may have changed with a rebuild at the half step.
             let dg = strain_next - self.strain_at_build;
             let top = if substeps > 1 {
-                match self.bond_substeps(&inv_mass, jump2, dg, half_lz, substeps / 2, substeps / 2) {
+                let top = match self.bond_substeps(&inv_mass, jump2, dg, half_lz, substeps / 2, substeps / 2) {
                     (Some(i), _) => return Err(self.blow_up(i)),
                     (None, top) => top,
-                }
+                };
+                self.clock.cut(Phase::Bonds);
+                top
             } else {
                 let p = &mut self.system.particles;
                 let at_build = self.nl.positions_at_build();
@@ -685,7 +707,10 @@ impl Simulation {
                     same.then_some(at_build),
                 ) {
                     (Some(i), _) => return Err(self.blow_up(i)),
-                    (None, top) => top,
+                    (None, top) => {
+                        self.clock.cut(Phase::Integrate);
+                        top
+                    }
                 }
             };
             (top, swept)
@@ -721,6 +746,7 @@ impl Simulation {
                 });
             }
         }
+        self.clock.cut(Phase::Rigid);
         // 2. Velocities seen by the dissipative force.
         if self.settings.lambda != 0.5 {
             let c = (self.settings.lambda - 0.5) * dt;
@@ -731,6 +757,7 @@ impl Simulation {
                 *out = std::array::from_fn(|k| p.vel[i][k] + im * p.force[i][k]);
             });
         }
+        self.clock.cut(Phase::Integrate);
         // 3. Neighbours.
         let exclusions_changed =
             !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
@@ -747,6 +774,7 @@ impl Simulation {
         if exclusions_changed || top.exceeds(self.settings.skin - slack) {
             self.rebuild();
         }
+        self.clock.cut(Phase::Neighbour);
         // 4. Forces at the new step.
         self.step += 1;
         self.compute_forces(measure);
@@ -755,6 +783,7 @@ impl Simulation {
             self.virials.random += t.random;
         }
         // 5. Second half kick.
+        self.clock.cut(Phase::Rigid);
         let sys = &mut self.system;
         let p = &mut sys.particles;
         p.vel
@@ -770,10 +799,12 @@ impl Simulation {
                     }
                 }
             });
+        self.clock.cut(Phase::Integrate);
         for b in &mut sys.bodies {
             b.kick(h);
             b.place_members(&sys.bx, &mut sys.particles);
         }
+        self.clock.end(Phase::Rigid);
         Ok(())
     }
 
@@ -876,12 +907,15 @@ impl Simulation {
         if record {
             self.found.seal(self.step, self.nl.rebuilds(), sys.particles.len());
         }
+        self.clock.cut(Phase::Pair);
         let mut bonds =
             if substeps { BondTally::default() } else { sys.bonds.compute(&sys.bx, &sys.particles, &mut force) };
+        self.clock.cut(Phase::Bonds);
         // The cores push on particles (beads of other bodies included, which their bodies then
         // gather) and take the reaction on their own bodies.
         let p = &sys.particles;
         let (reaction, core) = self.cores.compute(&sys.bx, &sys.bodies, &p.pos, [0.0; 3], &p.body, &mut force);
+        self.clock.cut(Phase::Core);
         sys.particles.force = force;
         let mut rigid = Sym3::default();
         for (b, r) in sys.bodies.iter_mut().zip(reaction.chunks_exact(6)) {
@@ -891,12 +925,14 @@ impl Simulation {
                 b.torque[k] += r[3 + k];
             }
         }
+        self.clock.cut(Phase::Rigid);
         if substeps && measure {
             bonds = self.compute_bonds();
             let sys = &self.system;
             for b in &sys.bodies {
                 rigid += b.sum_forces(&sys.particles, &self.fast).2;
             }
+            self.clock.cut(Phase::Bonds);
         }
         if measure {
             self.virials = Virials {
