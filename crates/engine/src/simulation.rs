@@ -235,6 +235,25 @@ pub struct Simulation {
     cores: CoreGrid,
     /// Wall time per phase of the steps so far.
     clock: PhaseClock,
+    /// Re-sorts of the particles' storage so far (storage indices change only then).
+    sorts: u64,
+    /// Who takes part in the bond substeps, kept while the bonds and the storage order last.
+    substep_plan: SubstepPlan,
+}
+
+/// The particles the bond substeps move, by storage index, for one bond set and storage order.
+#[derive(Clone, Debug, Default)]
+struct SubstepPlan {
+    /// (bond generation, storage re-sorts, particle count) this plan holds for.
+    key: Option<(u64, u64, usize)>,
+    /// The free particles with bonds.
+    movers: Vec<usize>,
+    /// Per particle, whether it is one of `movers`.
+    moving: Vec<bool>,
+    /// Per body, its members with bonds as (member index, storage index).
+    bonded: Vec<Vec<(usize, usize)>>,
+    /// Every particle with a bond: the only entries of the bond forces the substeps write.
+    touched: Vec<usize>,
 }
 
 /// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
@@ -410,6 +429,8 @@ impl Simulation {
             kernels: Kernels::detected(),
             cores: CoreGrid::default(),
             clock: PhaseClock::default(),
+            sorts: 0,
+            substep_plan: SubstepPlan::default(),
         })
     }
 
@@ -872,6 +893,7 @@ impl Simulation {
         if sort {
             let order = self.nl.sort_order(&bx, &p.pos, &p.tag);
             p.permute(&order);
+            self.sorts += 1;
         }
         let p = &sys.particles;
         let bonds = &sys.bonds;
@@ -894,8 +916,9 @@ impl Simulation {
     fn compute_forces(&mut self, measure: bool) {
         let substeps = self.settings.bond_substeps > 1;
         // The sweep that opens the next step runs at these positions on this list: the kernel
-        // records the pairs it finds for it.
-        let record = self.sweep.is_some();
+        // records the pairs it finds for it (the midpoint sweep runs at other positions and
+        // searches its pairs itself).
+        let record = self.sweep.is_some() && self.settings.integrator == Integrator::Shardlow;
         if record {
             self.found.prepare(self.nl.slabs().len());
         }
@@ -955,6 +978,50 @@ impl Simulation {
         sys.bonds.compute(&sys.bx, &sys.particles, &mut self.fast)
     }
 
+    /// The bond forces at the current positions into the entries of `fast` of the particles
+    /// with bonds (the plan's `touched`, the only ones bonds write), the others left as they were: what
+    /// the substeps read, without clearing every particle's entry at every substep.
+    fn touched_bond_forces(&mut self, plan: &SubstepPlan) {
+        let sys = &self.system;
+        self.fast.resize(sys.particles.len(), [0.0; 3]);
+        for &i in &plan.touched {
+            self.fast[i] = [0.0; 3];
+        }
+        sys.bonds.compute(&sys.bx, &sys.particles, &mut self.fast);
+    }
+
+    /// Brings [`SubstepPlan`] up to date with the bonds and the storage order.
+    fn plan_substeps(&mut self) {
+        let sys = &self.system;
+        let p = &sys.particles;
+        let key = Some((sys.bonds.generation(), self.sorts, p.len()));
+        let plan = &mut self.substep_plan;
+        if plan.key == key {
+            return;
+        }
+        plan.key = key;
+        plan.movers.clear();
+        plan.movers.extend((0..p.len()).filter(|&i| p.body[i] == NO_BODY && sys.bonds.count_of(p.tag[i]) > 0));
+        plan.moving.clear();
+        plan.moving.resize(p.len(), false);
+        for &i in &plan.movers {
+            plan.moving[i] = true;
+        }
+        // The members with bonds of each body: the only ones whose forces and motion the
+        // substeps read; all are placed once at the end.
+        plan.bonded = sys
+            .bodies
+            .iter()
+            .map(|b| {
+                let with_bonds = |(k, &tag): (usize, &u32)| (sys.bonds.count_of(tag) > 0).then(|| (k, p.index_of(tag)));
+                b.members.iter().enumerate().filter_map(with_bonds).collect()
+            })
+            .collect();
+        plan.touched.clear();
+        plan.touched.extend(plan.movers.iter().copied());
+        plan.touched.extend(plan.bonded.iter().flatten().map(|&(_, i)| i));
+    }
+
     /// r-RESPA's inner loop ([`Settings::bond_substeps`] = n): the velocity-Verlet substeps
     /// `from..from + count` of dt/n (all n, or one half of them around the midpoint sweep)
     /// under the bond forces alone, with the box's Lees–Edwards state set at each substep's
@@ -972,45 +1039,48 @@ impl Simulation {
         from: u32,
         count: u32,
     ) -> (Option<usize>, Top2) {
+        self.plan_substeps();
+        // The plan is put back at the end; the substeps read it while moving the particles.
+        let plan = std::mem::take(&mut self.substep_plan);
+        let out = self.run_substeps(&plan, inv_mass, jump2, dg, half_lz, from, count);
+        self.substep_plan = plan;
+        out
+    }
+
+    /// [`Self::bond_substeps`] with its plan.
+    #[allow(clippy::too_many_arguments)]
+    fn run_substeps(
+        &mut self,
+        plan: &SubstepPlan,
+        inv_mass: &[f64],
+        jump2: f64,
+        dg: f64,
+        half_lz: f64,
+        from: u32,
+        count: u32,
+    ) -> (Option<usize>, Top2) {
         let n = self.settings.bond_substeps;
         let dt = self.settings.dt;
         let delta = dt / n as f64;
         let hd = 0.5 * delta;
+        let (movers, moving, bonded) = (&plan.movers, &plan.moving, &plan.bonded);
         let sys = &mut self.system;
         let track = self.nl.positions_at_build().len() == sys.particles.len();
-        // The free particles with bonds, by storage index.
-        let p = &sys.particles;
-        let movers: Vec<usize> =
-            (0..p.len()).filter(|&i| p.body[i] == NO_BODY && sys.bonds.count_of(p.tag[i]) > 0).collect();
-        let mut moving = vec![false; p.len()];
-        for &i in &movers {
-            moving[i] = true;
-        }
-        // The members with bonds of each body, as (member index, storage index): the only ones
-        // whose forces and motion the substeps read; all are placed once at the end.
-        let bonded: Vec<Vec<(usize, usize)>> = sys
-            .bodies
-            .iter()
-            .map(|b| {
-                let with_bonds = |(k, &tag): (usize, &u32)| (sys.bonds.count_of(tag) > 0).then(|| (k, p.index_of(tag)));
-                b.members.iter().enumerate().filter_map(with_bonds).collect()
-            })
-            .collect();
         // The others: one drift over these substeps.
         let p = &mut sys.particles;
         let motion = Motion { inv_mass, dt, jump2, dg, half_lz };
         let at_build = track.then(|| self.nl.positions_at_build());
         let span = delta * count as f64;
         let (bad, mut top) =
-            motion.kick_drift(&mut p.pos, &mut p.vel, &p.kind, &p.body, None, span, Some(&moving), at_build);
+            motion.kick_drift(&mut p.pos, &mut p.vel, &p.kind, &p.body, None, span, Some(moving), at_build);
         if bad.is_some() {
             return (bad, top);
         }
-        self.compute_bonds();
+        self.touched_bond_forces(plan);
         for k in from..from + count {
             let sys = &mut self.system;
             let p = &mut sys.particles;
-            for &i in &movers {
+            for &i in movers {
                 let im = inv_mass[p.kind[i] as usize];
                 let mut d2 = 0.0;
                 for c in 0..3 {
@@ -1023,7 +1093,7 @@ impl Simulation {
                     return (Some(i), top);
                 }
             }
-            for (b, list) in sys.bodies.iter_mut().zip(&bonded) {
+            for (b, list) in sys.bodies.iter_mut().zip(bonded) {
                 let (f, t, _) = b.sum_member_forces(list.iter().map(|&(k, i)| (k, self.fast[i])));
                 b.kick_with(hd, f, t);
                 b.drift(delta);
@@ -1034,19 +1104,19 @@ impl Simulation {
                 sys.bx.set_shear(strain, rate);
                 self.strain = strain;
             }
-            for (b, list) in sys.bodies.iter().zip(&bonded) {
+            for (b, list) in sys.bodies.iter().zip(bonded) {
                 b.place_some_members(&sys.bx, &mut sys.particles, list);
             }
-            self.compute_bonds();
+            self.touched_bond_forces(plan);
             let sys = &mut self.system;
             let p = &mut sys.particles;
-            for &i in &movers {
+            for &i in movers {
                 let im = inv_mass[p.kind[i] as usize];
                 for c in 0..3 {
                     p.vel[i][c] += hd * self.fast[i][c] * im;
                 }
             }
-            for (b, list) in sys.bodies.iter_mut().zip(&bonded) {
+            for (b, list) in sys.bodies.iter_mut().zip(bonded) {
                 let (f, t, _) = b.sum_member_forces(list.iter().map(|&(k, i)| (k, self.fast[i])));
                 b.kick_with(hd, f, t);
                 b.place_some_members(&sys.bx, &mut sys.particles, list);
@@ -1059,7 +1129,7 @@ impl Simulation {
         if track {
             let at = self.nl.positions_at_build();
             let p = &self.system.particles;
-            for &i in &movers {
+            for &i in movers {
                 let (r, q) = (p.pos[i], at[i]);
                 top = top.with(affine_displacement(&r, q, dg, half_lz));
             }
