@@ -375,15 +375,17 @@ impl RigidBody {
     }
 
     /// Puts the member at storage index `i` where the body's motion `(s, v)` says.
-    fn place_member(&self, bx: &PeriodicBox, p: &mut Particles, i: usize, (s, v): (Vec3, Vec3)) {
-        let img = p.image[i];
+    fn place_member(&self, bx: &PeriodicBox, p: &mut Particles, i: usize, motion: (Vec3, Vec3)) {
+        (p.pos[i], p.vel[i]) = self.member_state(bx, p.image[i], motion);
+    }
+
+    /// The position and velocity of a member in image `img` from the body's motion `(s, v)`.
+    #[inline]
+    fn member_state(&self, bx: &PeriodicBox, img: [i32; 3], (s, v): (Vec3, Vec3)) -> (Vec3, Vec3) {
         let shift = bx.image_displacement(img);
-        for k in 0..3 {
-            p.pos[i][k] = self.com[k] + s[k] - shift[k];
-        }
-        p.vel[i] = v;
+        let r = std::array::from_fn(|k| self.com[k] + s[k] - shift[k]);
         // Under Lees–Edwards shear the bead's image moves relative to the box.
-        p.vel[i][0] -= bx.image_velocity(img);
+        (r, [v[0] - bx.image_velocity(img), v[1], v[2]])
     }
 
     /// Each member's position relative to the centre of mass and its velocity V + ω × s
@@ -440,6 +442,62 @@ impl RigidBody {
     pub fn sum_forces(&self, p: &Particles, force: &[[f64; 3]]) -> (Vec3, Vec3, Sym3) {
         self.sum_member_forces(self.members.iter().enumerate().map(|(k, &tag)| (k, force[p.index_of(tag)])))
     }
+}
+
+/// Positions and velocities written by tasks that each own a disjoint set of particles.
+struct SharedMotion {
+    pos: *mut Vec3,
+    vel: *mut Vec3,
+}
+// SAFETY: the tasks sharing it write disjoint elements (see `update_and_place`).
+unsafe impl Sync for SharedMotion {}
+unsafe impl Send for SharedMotion {}
+
+/// Applies `update` to every body and then places its members (as
+/// [`RigidBody::place_members`]), the bodies in parallel: the task of body k writes only the
+/// particles whose `body` is k, so no two tasks touch one particle. The results are those of
+/// the bodies one after another, bit for bit.
+///
+/// # Panics
+/// If a member of body k is not marked as belonging to body k (a system not built by
+/// [`crate::System::add_body`]).
+pub fn update_and_place(
+    bodies: &mut [RigidBody],
+    bx: &PeriodicBox,
+    p: &mut Particles,
+    update: impl Fn(&mut RigidBody) + Sync,
+) {
+    use rayon::prelude::*;
+    let out = SharedMotion { pos: p.pos.as_mut_ptr(), vel: p.vel.as_mut_ptr() };
+    let n = p.pos.len();
+    let p = &*p;
+    let (image, owner) = (&p.image, &p.body);
+    bodies.par_iter_mut().enumerate().for_each(|(k, b)| {
+        update(b);
+        let motion = b.motion_of_members();
+        for (m, &tag) in b.members.iter().enumerate() {
+            let i = p.index_of(tag);
+            assert!(i < n && owner[i] == k as u32, "member {tag} of body {k} is marked as of body {}", owner[i]);
+            let (r, v) = b.member_state(bx, image[i], motion(m));
+            let out = &out;
+            // SAFETY: i < n, and only the task of body owner[i] = k writes element i.
+            unsafe {
+                *out.pos.add(i) = r;
+                *out.vel.add(i) = v;
+            }
+        }
+    });
+}
+
+/// [`RigidBody::gather_forces`] of every body, the bodies in parallel; returns the sum of
+/// their virial corrections, added in body order (so the same for any thread count).
+pub fn gather_all_forces(bodies: &mut [RigidBody], p: &Particles) -> Sym3 {
+    use rayon::prelude::*;
+    let each: Vec<Sym3> = bodies.par_iter_mut().map(|b| b.gather_forces(p)).collect();
+    each.into_iter().fold(Sym3::default(), |mut a, v| {
+        a += v;
+        a
+    })
 }
 
 #[cfg(test)]

@@ -30,10 +30,10 @@ use crate::dpd::{DpdForce, PairInputs};
 use crate::error::EngineError;
 use crate::neighbour::{MAX_CELLS, NeighbourList, Top2};
 use crate::particles::NO_BODY;
+use crate::rigid;
 use crate::shardlow::{PairCache, Sweep, SweepInputs, SweepPart, SweepTally};
 use crate::snapshot::SimulationState;
 use crate::system::System;
-use crate::tensor::Sym3;
 use crate::thermo::{Energies, Thermo, Virials};
 use crate::timing::{Phase, PhaseClock, PhaseTimes};
 use rayon::prelude::*;
@@ -746,11 +746,10 @@ impl Simulation {
                 sys.bx.set_shear(strain, rate);
                 self.strain = strain;
             }
-            for b in &mut sys.bodies {
+            rigid::update_and_place(&mut sys.bodies, &sys.bx, &mut sys.particles, |b| {
                 b.kick(h);
                 b.drift(dt);
-                b.place_members(&sys.bx, &mut sys.particles);
-            }
+            });
         }
         let sys = &mut self.system;
         for b in &sys.bodies {
@@ -784,12 +783,20 @@ impl Simulation {
             !self.settings.bonded_pairs_interact && self.built_bond_generation != self.system.bonds.generation();
         let mut top = if same_count { top } else { Top2([f64::INFINITY; 2]) };
         let at_build = self.nl.positions_at_build();
-        for b in self.system.bodies.iter().filter(|_| same_count) {
-            for &t in &b.members {
-                let i = self.system.particles.index_of(t);
-                let (r, q) = (self.system.particles.pos[i], at_build[i]);
-                top = top.with(affine_displacement(&r, q, dg, half_lz));
-            }
+        if same_count {
+            let p = &self.system.particles;
+            let each: Vec<Top2> = self
+                .system
+                .bodies
+                .par_iter()
+                .map(|b| {
+                    b.members.iter().fold(Top2::default(), |top, &t| {
+                        let i = p.index_of(t);
+                        top.with(affine_displacement(&p.pos[i], at_build[i], dg, half_lz))
+                    })
+                })
+                .collect();
+            top = each.into_iter().fold(top, Top2::merge);
         }
         let slack = 0.5 * (self.dpd.cutoff() + self.settings.skin) * dg.abs();
         if exclusions_changed || top.exceeds(self.settings.skin - slack) {
@@ -821,10 +828,7 @@ impl Simulation {
                 }
             });
         self.clock.cut(Phase::Integrate);
-        for b in &mut sys.bodies {
-            b.kick(h);
-            b.place_members(&sys.bx, &mut sys.particles);
-        }
+        rigid::update_and_place(&mut sys.bodies, &sys.bx, &mut sys.particles, |b| b.kick(h));
         self.clock.end(Phase::Rigid);
         Ok(())
     }
@@ -940,9 +944,8 @@ impl Simulation {
         let (reaction, core) = self.cores.compute(&sys.bx, &sys.bodies, &p.pos, [0.0; 3], &p.body, &mut force);
         self.clock.cut(Phase::Core);
         sys.particles.force = force;
-        let mut rigid = Sym3::default();
+        let mut rigid = rigid::gather_all_forces(&mut sys.bodies, &sys.particles);
         for (b, r) in sys.bodies.iter_mut().zip(reaction.chunks_exact(6)) {
-            rigid += b.gather_forces(&sys.particles);
             for k in 0..3 {
                 b.force[k] += r[k];
                 b.torque[k] += r[3 + k];
@@ -1123,9 +1126,7 @@ impl Simulation {
             }
         }
         let sys = &mut self.system;
-        for b in &sys.bodies {
-            b.place_members(&sys.bx, &mut sys.particles);
-        }
+        rigid::update_and_place(&mut sys.bodies, &sys.bx, &mut sys.particles, |_| {});
         if track {
             let at = self.nl.positions_at_build();
             let p = &self.system.particles;
