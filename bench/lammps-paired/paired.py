@@ -4,14 +4,14 @@ noisy host: each pair of runs sees about the same load).
 Usage: [LMODE=mpi2|omp2] [CASES=solvent20,solvent40,polymer20] python3 bench/lammps-paired/paired.py [ROUNDS] [BIOFILM_BINARY...]
 A binary written mpi2:PATH runs as `mpirun -np 2 PATH bench ... --threads 1` (a build with
 `--features mpi`, under the system's Open MPI), the others `--threads 2`.
-Needs the LAMMPS that `../shared/bench/lammps/run_all.sh` installs (~/.cache/biofilm-bench) and its
+Needs the LAMMPS that `bench/lammps/run_all.sh` installs (~/.cache/biofilm-bench) and its
 polymer data files. LAMMPS runs `mpirun -np 2` (LMODE=omp2: one rank with 2 OpenMP threads), ours
 `--threads 2`; 200 warm-up steps each. CASES picks workloads (default all three).
 """
 import json, os, re, subprocess, sys, time
 LMP = os.path.expanduser("~/.cache/biofilm-bench/lammps-venv/bin/lmp")
 MPI = os.path.expanduser("~/.cache/biofilm-bench/lammps-venv/bin/mpirun")
-IN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../../shared/bench/lammps")
+IN = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lammps")
 DATA = os.path.expanduser("~/.cache/biofilm-bench/lammps/data")
 LOG = "/tmp/biofilm-paired/log.lammps"
 os.makedirs(os.path.dirname(LOG), exist_ok=True)

@@ -25,8 +25,10 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 LOGDIR = os.path.join(HERE, "logs")
-SHARED = "/work/shared/bench/lammps"
-VENV = "/root/.cache/biofilm-bench/lammps-venv"
+# the reference workloads and their polymer data generator: the repository's bench/lammps
+LAMMPS_BENCH = os.path.join(os.path.dirname(HERE), "lammps")
+# where bench/lammps/run_all.sh installs LAMMPS (same knob, same default)
+VENV = os.environ.get("LMP_VENV", os.path.expanduser("~/.cache/biofilm-bench/lammps-venv"))
 
 NEQUIL = 2000
 THERMO_EVERY = 10      # must match `thermo 10` in the inputs
@@ -63,7 +65,7 @@ def lammps_env():
 def ensure_polymer_data(path):
     if not os.path.exists(path):
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        subprocess.check_call([sys.executable, os.path.join(SHARED, "gen_polymers.py"),
+        subprocess.check_call([sys.executable, os.path.join(LAMMPS_BENCH, "gen_polymers.py"),
                                "--L", "10", "-o", path])
 
 

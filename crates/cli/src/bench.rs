@@ -1,7 +1,7 @@
 //! `biofilm bench`: the LAMMPS reference workloads, timed.
 //!
 //! `solvent`: pure DPD fluid, ρ = 3, A = 25, γ = 4.5, kBT = 1, dt = 0.01, skin 0.3
-//! (`../shared/bench/lammps/in.solvent`). `polymer`: the same with 10 % of the beads in
+//! (`bench/lammps/in.solvent`). `polymer`: the same with 10 % of the beads in
 //! freely jointed chains of 100 (harmonic U = K (l − l0)², K = 50, l0 = 0.7), A_pp = 30, and
 //! bonded pairs excluded from the pair force (`in.polymer`, `special_bonds lj/coul 0 1 1`).
 //! `--shear RATE` runs either under steady Lees–Edwards shear (flow x, gradient z), started on

@@ -27,7 +27,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Time a reference workload (the same physics as ../shared/bench/lammps) and print JSON.
+    /// Time a reference workload (the same physics as the LAMMPS inputs in bench/lammps) and print JSON.
     Bench(bench::BenchArgs),
     /// Run the biofilm model (built-in default without CONFIG) and write its output directory.
     Run(run::RunArgs),

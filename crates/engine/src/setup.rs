@@ -51,7 +51,7 @@ pub fn add_random_walk_chain(
     Ok(tags)
 }
 
-/// Parameters of the reference DPD systems of `../shared/bench/lammps` (`in.solvent`,
+/// Parameters of the reference DPD systems of `bench/lammps` (`in.solvent`,
 /// `in.polymer`): a fluid at density `rho` with A = `a`, γ = `gamma`, kBT = 1, rc = 1, and
 /// optionally a fraction of the beads in freely jointed chains.
 #[derive(Clone, Debug)]

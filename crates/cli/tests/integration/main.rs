@@ -6,6 +6,7 @@ mod analyze;
 mod analyze_sweep;
 mod faults;
 mod fit;
+mod self_contained;
 mod slurm;
 mod slurm_emit;
 mod user_errors;

@@ -5,7 +5,7 @@
 //! uniform, LAMMPS's Gaussian, which differ at O(dt²); P and U/N agreed within 2σ there.)
 //!
 //! LAMMPS references: LAMMPS 22 Jul 2025 Update 4 (PyPI `lammps[mpi]==2025.7.22.4.0`), serial,
-//! input `bench/lammps-ref/in.thermo` (= `../shared/bench/lammps/in.solvent` with thermo every
+//! input `bench/lammps-ref/in.thermo` (= `bench/lammps/in.solvent` with thermo every
 //! 10 steps), run by `bench/lammps-ref/measure.py`: 2000 equilibration steps, then 1000 τ0 of
 //! production, mean ± standard error from 20 blocks. Full tables: `bench/lammps-ref/results.md`.
 //! LAMMPS `temp` uses 3N − 3 degrees of freedom, as we do; its `press` includes the
