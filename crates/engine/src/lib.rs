@@ -9,6 +9,7 @@
 
 pub mod body_core;
 pub mod bonds;
+pub mod core_grid;
 pub mod cpu;
 pub mod domain;
 pub mod dpd;
@@ -23,6 +24,7 @@ pub mod pbc;
 pub mod rigid;
 pub mod setup;
 pub mod shardlow;
+pub mod shear;
 pub mod simulation;
 pub mod snapshot;
 pub mod system;

@@ -12,7 +12,7 @@ use crate::error::EngineError;
 use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
 use crate::rigid::RigidBody;
-use crate::simulation::Shear;
+use crate::shear::Shear;
 use crate::system::{ParticleType, System};
 use serde::{Deserialize, Serialize};
 

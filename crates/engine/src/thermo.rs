@@ -12,6 +12,9 @@
 use crate::particles::NO_BODY;
 use crate::system::System;
 use crate::tensor::Sym3;
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 /// Degrees of freedom of the system's kinetic energy.
@@ -211,5 +214,76 @@ impl Thermo {
     /// Total potential energy.
     pub fn potential_energy(&self) -> f64 {
         self.energies.pair + self.energies.bonds.iter().sum::<f64>() + self.energies.core
+    }
+}
+
+/// Setting a system's temperature: here beside the temperature it sets, which the system's own
+/// module does not need to know.
+impl System {
+    /// Draws Maxwell–Boltzmann velocities at `kt` for free particles and bodies (translation
+    /// and rotation), removes the total momentum and rescales to exactly `kt` with the
+    /// degrees of freedom of [`degrees_of_freedom`].
+    pub fn thermalize(&mut self, kt: f64, seed: u64) {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x7665_6c6f_6369_7479);
+        let mut gauss = || -> f64 { StandardNormal.sample(&mut rng) };
+        let mut momentum = [0.0; 3];
+        let mut total_mass = 0.0;
+        for i in 0..self.particles.len() {
+            if self.particles.body[i] != NO_BODY {
+                continue;
+            }
+            let m = self.mass_of(i);
+            let s = (kt / m).sqrt();
+            self.particles.vel[i] = [s * gauss(), s * gauss(), s * gauss()];
+            for k in 0..3 {
+                momentum[k] += m * self.particles.vel[i][k];
+            }
+            total_mass += m;
+        }
+        for b in &mut self.bodies {
+            let s = (kt / b.mass).sqrt();
+            b.vel = [s * gauss(), s * gauss(), s * gauss()];
+            for k in 0..3 {
+                momentum[k] += b.mass * b.vel[k];
+            }
+            total_mass += b.mass;
+            let rot = crate::rigid::rotation_matrix(b.quat);
+            let wb: [f64; 3] =
+                std::array::from_fn(|k| if b.inertia[k] > 0.0 { (kt / b.inertia[k]).sqrt() * gauss() } else { 0.0 });
+            let ws: [f64; 3] = std::array::from_fn(|r| rot[r][0] * wb[0] + rot[r][1] * wb[1] + rot[r][2] * wb[2]);
+            b.set_omega(ws);
+        }
+        if total_mass > 0.0 {
+            let vcm = momentum.map(|p| p / total_mass);
+            for i in 0..self.particles.len() {
+                if self.particles.body[i] == NO_BODY {
+                    for k in 0..3 {
+                        self.particles.vel[i][k] -= vcm[k];
+                    }
+                }
+            }
+            for b in &mut self.bodies {
+                for k in 0..3 {
+                    b.vel[k] -= vcm[k];
+                }
+            }
+        }
+        let t = kinetic_temperature(self);
+        if t > 0.0 {
+            let s = (kt / t).sqrt();
+            for i in 0..self.particles.len() {
+                if self.particles.body[i] == NO_BODY {
+                    self.particles.vel[i] = self.particles.vel[i].map(|v| v * s);
+                }
+            }
+            for b in &mut self.bodies {
+                b.vel = b.vel.map(|v| v * s);
+                let w = b.omega();
+                b.set_omega(w.map(|x| x * s));
+            }
+        }
+        for b in &self.bodies {
+            b.place_members(&self.bx, &mut self.particles);
+        }
     }
 }

@@ -59,8 +59,8 @@
 
 use super::comm::Comm;
 use super::grid::RankGrid;
-use crate::body_core::{CoreGrid, CoreTally};
 use crate::bonds::{BondTally, Bonds};
+use crate::core_grid::{CoreGrid, CoreTally};
 use crate::cpu::{self, Choice, Kernels, Simd};
 use crate::dpd::{DpdForce, PairInputs, PairTally};
 use crate::error::EngineError;
@@ -69,7 +69,8 @@ use crate::particles::{NO_BODY, Particles};
 use crate::pbc::PeriodicBox;
 use crate::rigid::RigidBody;
 use crate::shardlow::{Sweep, SweepInputs, SweepPart, SweepTally};
-use crate::simulation::{Integrator, Settings, Shear, thermostat_split};
+use crate::shear::Shear;
+use crate::simulation::{Integrator, Settings, thermostat_split};
 use crate::snapshot::SimulationState;
 use crate::system::{ParticleType, System};
 use crate::tensor::Sym3;
