@@ -1,10 +1,11 @@
 //! `biofilm check-kinetics`: the τ_G / E_a sensitivity study of [`biofilm_model::kinetics_check`].
 
+use crate::common::SimulationFlags;
 use anyhow::Result;
 use biofilm_model::files::sweep_tables::Points;
+use biofilm_model::files::write_atomic;
 use biofilm_model::files::{variant_from_name, variant_name};
 use biofilm_model::kinetics_check;
-use biofilm_model::runner::write_atomic;
 use biofilm_model::sweep::{RunOptions, Sweep};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -27,9 +28,8 @@ pub struct CheckKineticsArgs {
     /// Print the sweep file and exit.
     #[arg(long)]
     print: bool,
-    /// Hide the progress bar.
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    flags: SimulationFlags,
 }
 
 /// Runs the check's sweep, then writes and prints the verdicts.
@@ -60,8 +60,9 @@ pub fn run(args: &CheckKineticsArgs) -> Result<()> {
             Some(points)
         }
     };
-    let opts = RunOptions { jobs: args.jobs, subset, ..RunOptions::default() };
-    crate::sweep::run_with_bar(&s, &args.out, &opts, args.quiet)?;
+    let opts =
+        RunOptions { jobs: args.jobs, subset, skip_memory_check: args.flags.no_memory_check, ..RunOptions::default() };
+    crate::sweep::run_with_bar(&s, &args.out, &opts, args.flags.quiet)?;
     let points = Points::read(&args.out.join("points.csv"))?;
     let report = kinetics_check::analyse(&points.rows)?;
     write_atomic(&args.out.join("kinetics-check.json"), &serde_json::to_string_pretty(&report)?)?;

@@ -3,7 +3,9 @@
 mod analyze;
 mod bench;
 mod check_kinetics;
+mod common;
 mod fit;
+mod render;
 mod rheo;
 mod run;
 mod sweep;
@@ -44,6 +46,9 @@ enum Command {
     /// Rheology under Lees–Edwards shear: steady viscosity, amplitude and frequency sweeps of
     /// G′, G″ (total and per stress part), or Green–Kubo; writes CSV tables to --out.
     Rheo(rheo::RheoArgs),
+    /// Draw a trajectory frame (or a strip of frames) as a PNG or SVG: bacteria, sticky beads,
+    /// chains and crosslinks by channel, the solvent hidden.
+    Render(render::RenderArgs),
 }
 
 /// Whether BIOFILM_DEBUG asks for debugging output.
@@ -148,5 +153,6 @@ fn dispatch(command: Command, comm: Option<&dyn Comm>) -> anyhow::Result<()> {
         Command::Fit(args) => fit::run(&args),
         Command::Analyze(args) => analyze::run(&args),
         Command::Rheo(args) => rheo::run(&args),
+        Command::Render(args) => render::run(&args),
     }
 }

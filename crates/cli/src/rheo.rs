@@ -1,12 +1,15 @@
 //! `biofilm rheo`: the thin command-line layer over [`biofilm_model::rheo`].
 
+use crate::common::SimulationFlags;
 use anyhow::{Context, Result};
 use biofilm_analysis::plot::{self, ErrorSeries, Series};
 use biofilm_model::config::Config;
 use biofilm_model::files::rheology;
 use biofilm_model::rheo::{self, Mode, Protocol};
 use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// Measurement mode.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -69,9 +72,8 @@ pub struct RheoArgs {
     /// measurement from its finished replicas and checkpoints (`run.checkpoint_every`).
     #[arg(long, default_value = "biofilm-rheo")]
     out: PathBuf,
-    /// Build and run even if the estimated memory exceeds what this machine has available.
-    #[arg(long)]
-    no_memory_check: bool,
+    #[command(flatten)]
+    flags: SimulationFlags,
 }
 
 /// Runs the measurement and prints its summary as JSON.
@@ -83,7 +85,7 @@ pub fn run(args: &RheoArgs) -> Result<()> {
         }
         None => Config::preset(&args.preset)?,
     };
-    if !args.no_memory_check {
+    if !args.flags.no_memory_check {
         biofilm_model::memory::check(&config, 1)?;
     }
     let mut p = match &args.protocol {
@@ -111,10 +113,29 @@ pub fn run(args: &RheoArgs) -> Result<()> {
             args.out.display()
         );
     }
-    let summary = rheo::run(&config, &p, &args.out, None)?.expect("an unlimited measurement finishes");
+    let bar = if args.flags.quiet { ProgressBar::hidden() } else { ProgressBar::new_spinner() };
+    bar.set_style(ProgressStyle::with_template("{elapsed_precise} {spinner} {msg}")?);
+    bar.set_message(measuring(&p, &args.out));
+    bar.enable_steady_tick(Duration::from_millis(200));
+    let summary = rheo::run(&config, &p, &args.out, None);
+    bar.finish_and_clear();
+    let summary = summary?.expect("an unlimited measurement finishes");
     plot(&summary, &args.out)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
+}
+
+/// What the spinner says while `p` measures into `out`: the mode, its points and replicas.
+fn measuring(p: &Protocol, out: &Path) -> String {
+    let count = |n: usize, what: &str| if n == 1 { format!("1 {what}") } else { format!("{n} {what}s") };
+    let (mode, points) = match p.mode {
+        Mode::Steady => ("steady shear", p.rates.len()),
+        Mode::Amplitude => ("amplitude sweep", p.amplitudes.len()),
+        Mode::Frequency => ("frequency sweep", p.omegas.len()),
+        Mode::GreenKubo => ("Green–Kubo", 1),
+    };
+    let replicas = count(p.replicas, "replica");
+    format!("{mode}: {} of {replicas} each, into {}", count(points, "point"), out.display())
 }
 
 /// The figures of a measurement (PNG and SVG): G′, G″ against ω or γ0 (total and the p–p and

@@ -1,5 +1,6 @@
 //! `biofilm sweep`: the thin command-line layer over [`biofilm_model::sweep`].
 
+use crate::common::SimulationFlags;
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::stats::{DRIFT_ALPHA, MIN_DRIFT_REPLICAS};
 use biofilm_engine::domain::Comm;
@@ -46,12 +47,8 @@ pub struct SweepArgs {
     /// Only gather the finished runs of DIR into results.csv and points.csv.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["point", "sweep", "out"])]
     collect: Option<PathBuf>,
-    /// Hide the progress bar.
-    #[arg(long)]
-    quiet: bool,
-    /// Start even if the runs side by side need more memory than this machine has available.
-    #[arg(long)]
-    no_memory_check: bool,
+    #[command(flatten)]
+    flags: SimulationFlags,
     /// Stop every run after this many steps, as if killed (for testing resume).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
@@ -128,7 +125,7 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
             bail!("--tasks-per-point 0: allowed: 1 (one process per replica) or more (MPI ranks per replica)");
         }
         let script = sweep::slurm_script(&s, &out, &exe.display().to_string(), args.tasks_per_point);
-        biofilm_model::runner::write_atomic(&path, &script)?;
+        biofilm_model::files::write_atomic(&path, &script)?;
         println!("wrote {} ({} array tasks); submit it with sbatch", path.display(), s.n_points());
         return Ok(());
     }
@@ -152,9 +149,9 @@ pub fn run(args: &SweepArgs, comm: Option<&dyn Comm>) -> Result<()> {
         jobs: args.jobs,
         stop_after: args.stop_after,
         subset: None,
-        skip_memory_check: args.no_memory_check,
+        skip_memory_check: args.flags.no_memory_check,
     };
-    run_with_bar(&s, &args.out, &opts, args.quiet)?;
+    run_with_bar(&s, &args.out, &opts, args.flags.quiet)?;
     match args.point {
         Some(p) => println!("point {p} done; gather with `biofilm sweep --collect {}`", args.out.display()),
         None => println!("results in {}/results.csv and points.csv", args.out.display()),

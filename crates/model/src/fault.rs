@@ -1,7 +1,7 @@
 //! Fault injection for the crash tests. With `BIOFILM_ABORT_AT_WRITE=N` in the environment the
 //! process aborts — as `kill -9` would: no unwinding, no destructors, no flush — in the middle of
 //! its N-th atomic file write (checkpoints, tables, summaries; see
-//! [`crate::runner::write_atomic`]), after half of the temporary file's bytes are written. Unset,
+//! [`crate::files::write_atomic`]), after half of the temporary file's bytes are written. Unset,
 //! it costs one relaxed atomic increment per atomic write.
 
 use std::sync::OnceLock;

@@ -281,7 +281,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(i, &(scheme, r, tau_g, e_a, v))| {
-                let mut means = [(0.0, 0.0); crate::sweep::QUANTITIES.len()];
+                let mut means = [(0.0, 0.0); crate::files::sweep_tables::QUANTITIES.len()];
                 means[..4].copy_from_slice(&[(v[2], 2.0), (v[3], 2.0), (v[0], 0.01), (1.0 - v[0], 0.01)]);
                 PointMeans {
                     point: i,

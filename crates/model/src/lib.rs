@@ -2,7 +2,7 @@
 //!
 //! [`config`] holds every parameter, [`builder`] makes the system, [`kinetics`] is the crosslink
 //! kinetic Monte Carlo, [`files`] writes and reads every output file, [`analyze`] analyses run and
-//! sweep directories.
+//! sweep directories, [`render`] turns trajectory frames into pictures.
 
 #![warn(missing_docs)]
 
@@ -17,6 +17,7 @@ pub mod kinetics;
 pub mod kinetics_check;
 pub mod memory;
 pub mod operations;
+pub mod render;
 pub mod rheo;
 pub mod rng_streams;
 pub mod run_loop;

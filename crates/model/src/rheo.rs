@@ -21,10 +21,12 @@ use crate::builder::{self, bond_types};
 use crate::config::Config;
 use crate::dynamics::Decomposition;
 use crate::files::rheology;
+/// The rows of the measurement's tables, owned by [`crate::files::rheology`].
+pub use crate::files::rheology::{CORE_PART, Estimate, OscillatoryPoint, Series, SteadyPoint, part_names};
+use crate::files::{write_atomic, write_version};
 use crate::operations::{CrosslinkUpdater, Sampler, StartShear};
 use crate::rng_streams;
 use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
-use crate::runner::{write_atomic, write_version};
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::rheology::{MultiTau, cycle_moduli, integral, moduli_from_relaxation};
 use biofilm_analysis::stats::block_mean_err;
@@ -162,38 +164,6 @@ impl Protocol {
     }
 }
 
-/// Names of the stress parts, in the order of [`Series::parts`].
-pub fn part_names() -> Vec<String> {
-    let mut names: Vec<String> = ["kinetic", "conservative", "dissipative", "random"].map(String::from).to_vec();
-    names.extend(bond_types::NAMES.iter().map(|s| s.to_string()));
-    names.push("rigid".into());
-    names.push(CORE_PART.into());
-    names
-}
-
-/// The name of the bacteria's excluded-volume cores among the stress parts.
-pub const CORE_PART: &str = "core";
-
-/// A stress time series of one sheared run.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct Series {
-    /// Time since the shear started (τ0).
-    pub time: Vec<f64>,
-    /// Strain γ(t).
-    pub strain: Vec<f64>,
-    /// σ_xz of each part ([`part_names`]), part-major.
-    pub parts: Vec<Vec<f64>>,
-    /// Crosslink counts (N_pp, N_pb) at each sample.
-    pub crosslinks: Vec<(usize, usize)>,
-}
-
-impl Series {
-    /// The total σ_xz at each sample.
-    pub fn total(&self) -> Vec<f64> {
-        (0..self.time.len()).map(|k| self.parts.iter().map(|p| p[k]).sum()).collect()
-    }
-}
-
 /// One replica's measurement: from a freshly built system (seed
 /// [`rng_streams::rheology_replica`]), `eq` equilibration steps, then `steps` steps under
 /// `shear` (switched on live at step `eq`; `Shear::None` leaves the system unsheared), sampled
@@ -310,43 +280,6 @@ fn sheared_series(
         |series| Ok(rheology::series_csv(series)),
         |ckpt| measure(config, &unit, fresh, sample, ckpt, budget),
     )
-}
-
-/// A value with its standard error.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Estimate {
-    /// Mean.
-    pub value: f64,
-    /// Standard error.
-    pub err: f64,
-}
-
-/// Moduli of one oscillatory point, total and per part.
-#[derive(Clone, Debug, Serialize)]
-pub struct OscillatoryPoint {
-    /// Angular frequency (1/τ0).
-    pub omega: f64,
-    /// Strain amplitude.
-    pub amplitude: f64,
-    /// G′ of the total stress.
-    pub storage: Estimate,
-    /// G″ of the total stress.
-    pub loss: Estimate,
-    /// (part name, G′, G″) of each stress part.
-    pub parts: Vec<(String, Estimate, Estimate)>,
-    /// Mean number of p–p and p–b crosslinks over the kept cycles.
-    pub crosslinks: (f64, f64),
-}
-
-/// Viscosity of one steady point, total and per part.
-#[derive(Clone, Debug, Serialize)]
-pub struct SteadyPoint {
-    /// Shear rate (1/τ0).
-    pub rate: f64,
-    /// η = ⟨σ_xz⟩/γ̇.
-    pub viscosity: Estimate,
-    /// (part name, η of the part).
-    pub parts: Vec<(String, Estimate)>,
 }
 
 /// What a `biofilm rheo` run found.

@@ -231,7 +231,7 @@ impl Checkpoint {
         let crc32 = format!("{:08x}", crc32fast::hash(&bytes[payload..]));
         bytes[crc_at..crc_at + PLACEHOLDER.len()].copy_from_slice(crc32.as_bytes());
         bytes.push(b'}');
-        crate::runner::write_atomic(path, &String::from_utf8(bytes)?)
+        crate::files::write_atomic(path, &String::from_utf8(bytes)?)
     }
 
     /// The saved state of operation `name` (null when it saved none).

@@ -19,7 +19,7 @@ use crate::biofilm::{Biofilm, Observables};
 use crate::builder::{self, BuildReport};
 use crate::config::Config;
 use crate::dynamics::{Decomposition, Dynamics};
-use crate::files::{events, timeseries};
+use crate::files::{events, timeseries, write_atomic, write_version};
 use crate::kinetics::{Channel, EventKind};
 use crate::operations::{CrosslinkUpdater, EventsWriter, ProgressReporter, TimeseriesWriter, TrajectoryWriter};
 use crate::run_loop::{Checkpoint, RunLoop, RunState, StepBudget, Trigger};
@@ -32,62 +32,6 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::Path;
-
-/// Writes `text` to `path` atomically: to a temporary file beside it, flushed to the disk, then
-/// renamed over `path`. A kill at any moment leaves either the old file or the new one; a
-/// failed write (a full disk) removes the temporary file and leaves the old one.
-pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    let written = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        if crate::fault::abort_in_this_write() {
-            std::io::Write::write_all(&mut f, &text.as_bytes()[..text.len() / 2])?;
-            std::process::abort();
-        }
-        std::io::Write::write_all(&mut f, text.as_bytes())?;
-        f.sync_all()
-    })();
-    if let Err(e) = written {
-        let _ = fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("writing {}", path.display()));
-    }
-    fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
-
-/// Writes `dir/version.json`: the program and version that made an output directory; for a run,
-/// also the SIMD paths its kernels chose (with their timings) and the CPU they were chosen on,
-/// under `kernels` and `cpu`, and for a run on ranks their number and grid, under `ranks` and
-/// `rank_grid`.
-pub fn write_version(dir: &Path, dynamics: Option<&Dynamics>) -> Result<()> {
-    let mut v = serde_json::json!({
-        "program": "biofilm",
-        "version": env!("CARGO_PKG_VERSION"),
-        "commit": env!("BIOFILM_COMMIT"),
-    });
-    if let Some(d) = dynamics {
-        v["kernels"] = serde_json::to_value(d.kernels())?;
-        v["cpu"] = cpu_model().into();
-        if let Dynamics::Ranks(d) = d {
-            v["ranks"] = d.grid().ranks().into();
-            v["rank_grid"] = serde_json::to_value(d.grid().dims)?;
-        }
-    }
-    write_atomic(&dir.join("version.json"), &serde_json::to_string_pretty(&v)?)
-}
-
-/// The CPU's model name (`/proc/cpuinfo`), or "unknown".
-pub fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, m)| m.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
 
 /// A plateau value: the mean over the steady-state window with its autocorrelation-corrected error.
 #[derive(Clone, Debug, Serialize)]

@@ -33,10 +33,11 @@
 use crate::config::Config;
 use crate::dynamics::Decomposition;
 use crate::files::rheology;
-use crate::files::sweep_tables::{Model, PointMeans, Points, Results, RunResult};
+use crate::files::sweep_tables::{Model, PointMeans, Points, QUANTITIES, Results, RunResult};
+use crate::files::{write_atomic, write_version};
 use crate::rheo::Protocol;
 use crate::rng_streams;
-use crate::runner::{self, Report, total_steps, write_atomic};
+use crate::runner::{self, Report, total_steps};
 use anyhow::{Context, Result, anyhow, bail};
 use biofilm_analysis::stats::{combine_replicas, drift_test};
 use biofilm_analysis::table::Table;
@@ -461,7 +462,7 @@ pub fn prepare(sweep: &Sweep, out: &Path) -> Result<Vec<(usize, usize)>> {
     }
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("base.toml"), &base)?;
-    runner::write_version(out, None)?;
+    write_version(out, None)?;
     write_atomic(&spec_path, &spec)?;
     Ok(Vec::new())
 }
@@ -581,9 +582,6 @@ fn continue_job(
     }
     runner::run_on(decomposition, &job.config, &job.dir, resume, stop_after, progress)
 }
-
-/// The plateau quantities that go into the tables, each with its error.
-pub const QUANTITIES: [&str; 7] = ["n_pp", "n_pb", "x", "y", "rg", "anchored_bacteria", "temperature"];
 
 /// The columns that name a point: `case` (with cases), then the grid keys.
 fn axis_header(sweep: &Sweep) -> Vec<String> {

@@ -1,9 +1,9 @@
 //! `biofilm analyze` end to end: a tiny run, analysed, and the analysis checked against the
 //! run's own files.
 
+use crate::common::{biofilm, temp_dir};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 const TINY: &str = r#"
 [box]
@@ -33,18 +33,6 @@ seed = 3
 threads = 2
 "#;
 
-/// A fresh empty directory under the system temporary directory.
-fn temp_dir(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
-    let dir = std::env::temp_dir().join(format!("biofilm-analyze-{name}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn biofilm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_biofilm")).args(args).output().unwrap()
-}
-
 /// The rows of a CSV file as fields, without the header.
 fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let text = std::fs::read_to_string(path).unwrap();
@@ -55,7 +43,7 @@ fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn analysis_of_a_tiny_run_agrees_with_its_files() {
-    let dir = temp_dir("run");
+    let dir = temp_dir("analyze", "run");
     let config = dir.join("tiny.toml");
     std::fs::write(&config, TINY).unwrap();
     let run = dir.join("run");
@@ -127,7 +115,7 @@ fn analysis_of_a_tiny_run_agrees_with_its_files() {
 
 #[test]
 fn non_run_directories_and_bad_sweeps_are_refused() {
-    let dir = temp_dir("refuse");
+    let dir = temp_dir("analyze", "refuse");
     let out = biofilm(&["analyze", dir.to_str().unwrap()]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a run directory"));

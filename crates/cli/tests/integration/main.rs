@@ -4,8 +4,12 @@
 
 mod analyze;
 mod analyze_sweep;
+mod common;
 mod faults;
 mod fit;
+mod layering;
+mod render;
+mod run_output;
 mod self_contained;
 mod slurm;
 mod slurm_emit;

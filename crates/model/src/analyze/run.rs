@@ -1,9 +1,10 @@
 //! The analysis of one run directory.
 
 use crate::config::Config;
+use crate::files::write_atomic;
 use crate::files::{events, timeseries, trajectory};
 use crate::operations::CrosslinkUpdater;
-use crate::runner::{steady_state, write_atomic};
+use crate::runner::steady_state;
 use anyhow::{Context, Result, bail};
 use biofilm_analysis::lifetimes;
 use biofilm_analysis::network;

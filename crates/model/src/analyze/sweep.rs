@@ -6,8 +6,8 @@
 
 use crate::config::Config;
 use crate::files::sweep_tables::{PointMeans, Points, quantity};
+use crate::files::write_atomic;
 use crate::files::{events, timeseries, variant_name};
-use crate::runner::write_atomic;
 use crate::sweep::{self, Sweep};
 use anyhow::{Context, Result};
 use biofilm_analysis::claims::{self, Group, PointRow, SweepAnalysis, X_ERROR_FLOOR};

@@ -5,14 +5,84 @@
 //! frequency modes), `viscosity.csv` (steady), `relaxation.csv` and `gk_moduli.csv`
 //! (Green–Kubo). Values are written with `{}` (shortest round trip).
 
-use crate::rheo::{CORE_PART, Estimate, OscillatoryPoint, Series, SteadyPoint, part_names};
+use crate::builder::bond_types;
 use biofilm_analysis::table::{CsvError, Table};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::Path;
 
 /// The tables a measurement writes, one per mode family (a rheology sweep gathers whichever a
 /// run has).
 pub const TABLES: [&str; 3] = ["moduli.csv", "viscosity.csv", "gk_moduli.csv"];
+
+/// Names of the stress parts, in the order of [`Series::parts`].
+pub fn part_names() -> Vec<String> {
+    let mut names: Vec<String> = ["kinetic", "conservative", "dissipative", "random"].map(String::from).to_vec();
+    names.extend(bond_types::NAMES.iter().map(|s| s.to_string()));
+    names.push("rigid".into());
+    names.push(CORE_PART.into());
+    names
+}
+
+/// The name of the bacteria's excluded-volume cores among the stress parts.
+pub const CORE_PART: &str = "core";
+
+/// A stress time series of one sheared run.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Series {
+    /// Time since the shear started (τ0).
+    pub time: Vec<f64>,
+    /// Strain γ(t).
+    pub strain: Vec<f64>,
+    /// σ_xz of each part ([`part_names`]), part-major.
+    pub parts: Vec<Vec<f64>>,
+    /// Crosslink counts (N_pp, N_pb) at each sample.
+    pub crosslinks: Vec<(usize, usize)>,
+}
+
+impl Series {
+    /// The total σ_xz at each sample.
+    pub fn total(&self) -> Vec<f64> {
+        (0..self.time.len()).map(|k| self.parts.iter().map(|p| p[k]).sum()).collect()
+    }
+}
+
+/// A value with its standard error.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Estimate {
+    /// Mean.
+    pub value: f64,
+    /// Standard error.
+    pub err: f64,
+}
+
+/// Moduli of one oscillatory point, total and per part.
+#[derive(Clone, Debug, Serialize)]
+pub struct OscillatoryPoint {
+    /// Angular frequency (1/τ0).
+    pub omega: f64,
+    /// Strain amplitude.
+    pub amplitude: f64,
+    /// G′ of the total stress.
+    pub storage: Estimate,
+    /// G″ of the total stress.
+    pub loss: Estimate,
+    /// (part name, G′, G″) of each stress part.
+    pub parts: Vec<(String, Estimate, Estimate)>,
+    /// Mean number of p–p and p–b crosslinks over the kept cycles.
+    pub crosslinks: (f64, f64),
+}
+
+/// Viscosity of one steady point, total and per part.
+#[derive(Clone, Debug, Serialize)]
+pub struct SteadyPoint {
+    /// Shear rate (1/τ0).
+    pub rate: f64,
+    /// η = ⟨σ_xz⟩/γ̇.
+    pub viscosity: Estimate,
+    /// (part name, η of the part).
+    pub parts: Vec<(String, Estimate)>,
+}
 
 /// The stress series as CSV (time, strain, total, each part, N_pp, N_pb).
 pub fn series_csv(s: &Series) -> String {

@@ -13,7 +13,6 @@
 
 use crate::config::{Config, CrosslinkBond, Scheme};
 use crate::files::{variant_from_name, variant_name};
-use crate::sweep::QUANTITIES;
 use biofilm_analysis::stats::{DriftTest, steady_ensemble};
 use biofilm_analysis::table::{CsvError, Row, Table};
 use std::path::Path;
@@ -89,6 +88,9 @@ impl Model {
         })
     }
 }
+
+/// The plateau quantities that go into the tables, each with its error.
+pub const QUANTITIES: [&str; 7] = ["n_pp", "n_pb", "x", "y", "rg", "anchored_bacteria", "temperature"];
 
 /// Each quantity of [`QUANTITIES`] as (value, error), in that order.
 pub type Quantities = [(f64, f64); QUANTITIES.len()];

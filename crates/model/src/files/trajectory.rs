@@ -126,20 +126,20 @@ pub fn last_frame_network(path: &Path) -> Result<(u64, Network)> {
     Ok((step, Network { nodes, edges, box_lengths: l }))
 }
 
-/// What both readers take of a frame: its step, box (edges and xz tilt) and per-particle chunks,
-/// checked to be there and of consistent lengths.
-struct Particles {
-    step: u64,
-    l: [f64; 3],
-    tilt_xz: f64,
-    typeid: Vec<u32>,
-    body: Vec<i32>,
-    pos: Vec<f32>,
-    image: Vec<i32>,
+/// What the readers of a frame (these and [`crate::render`]) take of it: its step, box (edges
+/// and xz tilt) and per-particle chunks, checked to be there and of consistent lengths.
+pub(crate) struct Particles {
+    pub(crate) step: u64,
+    pub(crate) l: [f64; 3],
+    pub(crate) tilt_xz: f64,
+    pub(crate) typeid: Vec<u32>,
+    pub(crate) body: Vec<i32>,
+    pub(crate) pos: Vec<f32>,
+    pub(crate) image: Vec<i32>,
 }
 
 /// Reads frame `f` of `gsd` (the file `path`, for errors) as [`Particles`].
-fn particles(gsd: &GsdReader, path: &Path, f: u64) -> Result<Particles> {
+pub(crate) fn particles(gsd: &GsdReader, path: &Path, f: u64) -> Result<Particles> {
     let need = |what: &str| format!("{}: frame {f} has no {what}", path.display());
     let step = gsd.step(f)?.with_context(|| need("configuration/step"))?;
     let bx = gsd.read_f32(f, "configuration/box")?.with_context(|| need("configuration/box"))?;
