@@ -5,13 +5,14 @@ mod bench;
 mod check_kinetics;
 mod common;
 mod fit;
+mod reference;
 mod render;
 mod rheo;
 mod run;
 mod sweep;
 
 use biofilm_engine::domain::Comm;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Mesoscale DPD simulator of bacterial biofilms with reversible crosslinks.
@@ -49,6 +50,9 @@ enum Command {
     /// Draw a trajectory frame (or a strip of frames) as a PNG or SVG: bacteria, sticky beads,
     /// chains and crosslinks by channel, the solvent hidden.
     Render(render::RenderArgs),
+    /// Print a page of the user guide's reference (docs/guide/src/reference) as Markdown,
+    /// generated from this binary: the command line or the configuration.
+    Reference(reference::ReferenceArgs),
 }
 
 /// Whether BIOFILM_DEBUG asks for debugging output.
@@ -154,5 +158,6 @@ fn dispatch(command: Command, comm: Option<&dyn Comm>) -> anyhow::Result<()> {
         Command::Analyze(args) => analyze::run(&args),
         Command::Rheo(args) => rheo::run(&args),
         Command::Render(args) => render::run(&args),
+        Command::Reference(args) => reference::run(&args, Cli::command()),
     }
 }

@@ -23,6 +23,10 @@ pub struct ConfigArgs {
     /// per polymer bead, chains of 100) in a box near this edge (rc).
     #[arg(long = "box", value_name = "L")]
     box_length: Option<f64>,
+    /// Print the keys as the user guide's Markdown reference page (a table per section: key,
+    /// type, default, meaning) instead of TOML.
+    #[arg(long, conflicts_with = "box_length")]
+    markdown: bool,
 }
 
 /// The preset `name`, scaled to the paper's composition near `box_length` if given, and the
@@ -87,7 +91,11 @@ pub struct RunArgs {
 /// Prints the documented configuration.
 pub fn config(args: &ConfigArgs) -> Result<()> {
     let (config, comment) = preset(&args.preset, args.box_length)?;
-    print!("{comment}{}", config.documented_toml());
+    if args.markdown {
+        print!("{}", config.documented_markdown());
+    } else {
+        print!("{comment}{}", config.documented_toml());
+    }
     Ok(())
 }
 

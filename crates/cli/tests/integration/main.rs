@@ -7,6 +7,8 @@ mod analyze_sweep;
 mod common;
 mod faults;
 mod fit;
+mod guide_links;
+mod guide_reference;
 mod layering;
 mod render;
 mod run_output;

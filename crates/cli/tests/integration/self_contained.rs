@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 const MAX_BYTES: u64 = 4 << 20;
 
 /// Directories not walked, relative to the root: what `.gitignore` keeps out of a clone as build
-/// or run output (and `out*` at the top).
-const SKIP_PATHS: [&str; 4] = ["fuzz/target", "fuzz/artifacts", "fuzz/coverage", "biofilm-run"];
+/// or run output (and `out*` at the top), the user guide's built book among them.
+const SKIP_PATHS: [&str; 5] = ["fuzz/target", "fuzz/artifacts", "fuzz/coverage", "biofilm-run", "docs/guide/book"];
 
 /// Names not walked wherever they are: version control (a `.git` file too, as in a worktree),
 /// build outputs.
