@@ -270,21 +270,35 @@ pub fn run_on(
     let ckpt_every = config.steps("run.checkpoint_every", config.run.checkpoint_every)?.max(1);
     let [series, events, trajectory] = [out.join("timeseries.csv"), out.join("events.csv"), out.join("trajectory.gsd")];
     let ckpt_path = out.join("checkpoint.json");
-    let built = builder::build_reporting(config, &mut |placed, all| progress(Report::Building(placed, all)))?;
-    let report = built.report.clone();
-    progress(Report::Built(&report));
+    // What can be refused without the system is refused before it is built (at the paper's
+    // size the build takes minutes): an output directory that holds a run, and a checkpoint
+    // of another system than the configuration builds.
     let checkpoint = if resume {
-        Some(Checkpoint::read(&ckpt_path)?)
+        let ck = Checkpoint::read(&ckpt_path)?;
+        let beads = builder::BeadCounts::of(config).total();
+        if ck.state.beads() != beads {
+            bail!(
+                "{} holds {} beads, but the configuration builds {beads}: it no longer describes the run it would \
+                 resume (its box, density, bacteria or chains changed); put back the run's config.toml, or start \
+                 a new run with another --out",
+                ckpt_path.display(),
+                ck.state.beads()
+            );
+        }
+        Some(ck)
     } else {
         if out.join("summary.json").exists() || ckpt_path.exists() {
             bail!("{} already holds a run; continue it with --resume or choose another --out", out.display());
         }
-        if root {
-            fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-            write_atomic(&out.join("config.toml"), &config.documented_toml())?;
-        }
         None
     };
+    let built = builder::build_reporting(config, &mut |placed, all| progress(Report::Building(placed, all)))?;
+    let report = built.report.clone();
+    progress(Report::Built(&report));
+    if !resume && root {
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        write_atomic(&out.join("config.toml"), &config.documented_toml())?;
+    }
     let saved = |name: &str| checkpoint.as_ref().map(|ck| ck.operation(name));
     let state = match &checkpoint {
         Some(ck) => ck.restore(config, built, decomposition)?,

@@ -48,4 +48,9 @@ impl Snapshot {
     pub fn step(&self) -> u64 {
         self.simulation.step
     }
+
+    /// The number of beads the snapshot holds.
+    pub fn beads(&self) -> usize {
+        self.simulation.system.particles.len()
+    }
 }

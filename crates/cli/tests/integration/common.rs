@@ -16,3 +16,29 @@ pub fn temp_dir(module: &str, name: &str) -> PathBuf {
 pub fn biofilm(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_biofilm")).args(args).output().unwrap()
 }
+
+/// A run of a few seconds: a small box, two bacteria, six chains, 3 τ0.
+pub const TINY: &str = r#"
+[box]
+length = 10.0
+[bacteria]
+count = 2
+radius = 1.5
+length = 2.0
+beads = 150
+sticky_fraction = 0.5
+[polymers]
+chains = 6
+length = 20
+[run]
+integrator = "velocity-verlet"
+dt = 0.01
+bond_substeps = 1
+equilibration = 0.5
+production = 2.5
+thermo_every = 0.1
+trajectory_every = 1.0
+checkpoint_every = 100.0
+seed = 5
+threads = 2
+"#;

@@ -2,34 +2,8 @@
 //! wherever standard output is no terminal, as here), and the flags the subcommands that run
 //! simulations share.
 
-use crate::common::{biofilm, temp_dir};
+use crate::common::{TINY, biofilm, temp_dir};
 use serde_json::Value;
-
-/// A run of a few seconds: a small box, two bacteria, six chains, 3 τ0.
-const TINY: &str = r#"
-[box]
-length = 10.0
-[bacteria]
-count = 2
-radius = 1.5
-length = 2.0
-beads = 150
-sticky_fraction = 0.5
-[polymers]
-chains = 6
-length = 20
-[run]
-integrator = "velocity-verlet"
-dt = 0.01
-bond_substeps = 1
-equilibration = 0.5
-production = 2.5
-thermo_every = 0.1
-trajectory_every = 1.0
-checkpoint_every = 100.0
-seed = 5
-threads = 2
-"#;
 
 /// The JSON a run printed, which is its summary.json.
 fn printed_summary(out: &std::process::Output, run: &std::path::Path) -> Value {

@@ -1,7 +1,10 @@
 //! A user's mistake ends in one message and exit status 1: a misspelt key under
 //! `RUST_BACKTRACE=1` prints no stack trace (`--debug` does), and a system too large for the
-//! machine is refused at once, before anything is built, naming the memory it would need.
+//! machine is refused at once, before anything is built, naming the memory it would need; so are
+//! an output directory that already holds a run and a resumed run whose configuration no longer
+//! builds the system of its checkpoint.
 
+use crate::common::{self, TINY, temp_dir};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -124,4 +127,36 @@ fn bench_builds_the_paper_composition_when_asked() {
     let paper = run("paper");
     assert!((13_000..14_500).contains(&paper), "{paper} beads");
     assert_ne!(paper, run("default"));
+}
+
+/// What the build prints when it is done: a refusal without it came before the build.
+const BUILT: &str = "built ";
+
+#[test]
+fn a_directory_with_a_run_and_a_changed_configuration_are_refused_before_the_build() {
+    let dir = temp_dir("user-errors", "early");
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let run = dir.join("run");
+    let (cfg, run_s) = (cfg.to_str().unwrap(), run.to_str().unwrap());
+    let out = common::biofilm(&["run", cfg, "--out", run_s, "--quiet"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The same --out again.
+    let out = common::biofilm(&["run", cfg, "--out", run_s, "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("already holds a run"), "{err}");
+    assert!(!err.contains(BUILT), "refused only after building: {err}");
+    // A resume after the box was changed in the run's config.toml.
+    let stored = run.join("config.toml");
+    let text = std::fs::read_to_string(&stored).unwrap();
+    let k = text.find("\nlength = ").expect("the box's length") + 1;
+    let end = k + text[k..].find('\n').unwrap();
+    let line = text[k..end].replacen("10.0", "11.0", 1);
+    assert_ne!(line, &text[k..end], "the box length line: {}", &text[k..end]);
+    std::fs::write(&stored, format!("{}{line}{}", &text[..k], &text[end..])).unwrap();
+    let out = common::biofilm(&["run", "--resume", run_s, "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("beads, but the configuration builds"), "{err}");
+    assert!(!err.contains(BUILT), "refused only after building: {err}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
