@@ -199,6 +199,19 @@ struct SubstepPlan {
     touched: Vec<usize>,
 }
 
+impl SubstepPlan {
+    /// The bond forces of `sys` at its current positions into the entries of `fast` of the
+    /// particles with bonds (`touched`, the only ones bonds write), the others left as they
+    /// were: what the substeps read, without clearing every particle's entry at every substep.
+    fn bond_forces(&self, sys: &System, fast: &mut Vec<[f64; 3]>) {
+        fast.resize(sys.particles.len(), [0.0; 3]);
+        for &i in &self.touched {
+            fast[i] = [0.0; 3];
+        }
+        sys.bonds.compute(&sys.bx, &sys.particles, fast);
+    }
+}
+
 /// What the pair kernel reads of `sys` at `step`: the dissipative force sees the predicted
 /// velocities when λ ≠ ½ (Groot–Warren), else the current ones.
 fn pair_inputs<'a>(
@@ -924,18 +937,6 @@ impl Simulation {
         sys.bonds.compute(&sys.bx, &sys.particles, &mut self.fast)
     }
 
-    /// The bond forces at the current positions into the entries of `fast` of the particles
-    /// with bonds (the plan's `touched`, the only ones bonds write), the others left as they were: what
-    /// the substeps read, without clearing every particle's entry at every substep.
-    fn touched_bond_forces(&mut self, plan: &SubstepPlan) {
-        let sys = &self.system;
-        self.fast.resize(sys.particles.len(), [0.0; 3]);
-        for &i in &plan.touched {
-            self.fast[i] = [0.0; 3];
-        }
-        sys.bonds.compute(&sys.bx, &sys.particles, &mut self.fast);
-    }
-
     /// Brings [`SubstepPlan`] up to date with the bonds and the storage order.
     fn plan_substeps(&mut self) {
         let sys = &self.system;
@@ -986,25 +987,7 @@ impl Simulation {
         count: u32,
     ) -> (Option<usize>, Top2) {
         self.plan_substeps();
-        // The plan is put back at the end; the substeps read it while moving the particles.
-        let plan = std::mem::take(&mut self.substep_plan);
-        let out = self.run_substeps(&plan, inv_mass, jump2, dg, half_lz, from, count);
-        self.substep_plan = plan;
-        out
-    }
-
-    /// [`Self::bond_substeps`] with its plan.
-    #[allow(clippy::too_many_arguments)]
-    fn run_substeps(
-        &mut self,
-        plan: &SubstepPlan,
-        inv_mass: &[f64],
-        jump2: f64,
-        dg: f64,
-        half_lz: f64,
-        from: u32,
-        count: u32,
-    ) -> (Option<usize>, Top2) {
+        let plan = &self.substep_plan;
         let n = self.settings.bond_substeps;
         let dt = self.settings.dt;
         let delta = dt / n as f64;
@@ -1022,7 +1005,7 @@ impl Simulation {
         if bad.is_some() {
             return (bad, top);
         }
-        self.touched_bond_forces(plan);
+        plan.bond_forces(&self.system, &mut self.fast);
         for k in from..from + count {
             let sys = &mut self.system;
             let p = &mut sys.particles;
@@ -1053,7 +1036,7 @@ impl Simulation {
             for (b, list) in sys.bodies.iter().zip(bonded) {
                 b.place_some_members(&sys.bx, &mut sys.particles, list);
             }
-            self.touched_bond_forces(plan);
+            plan.bond_forces(&self.system, &mut self.fast);
             let sys = &mut self.system;
             let p = &mut sys.particles;
             for &i in movers {
